@@ -1,0 +1,34 @@
+"""Service settings, from environment variables prefixed GAITID_."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="GAITID_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("var"), description="where the SQLite file and uploads live")
+    database_url: str | None = Field(default=None, description="SQLAlchemy URL; default SQLite in data_dir")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    upload_limit_bytes: int = 200 * 1024 * 1024
+    workers: int = Field(default=1, description="embedded worker threads inside `gaitid serve` (0 = none)")
+    lease_seconds: float = 120.0
+    max_attempts: int = 3
+    allowed_origins: list[str] = Field(default_factory=list)
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'gaitid.sqlite3').resolve()}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
