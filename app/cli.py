@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     db = sub.add_parser("db", help="database schema")
     db_sub = db.add_subparsers(dest="db_command", required=True)
     db_sub.add_parser("upgrade", help="apply Alembic migrations").set_defaults(func=_db_upgrade)
+
+    from app.commands import analysis_cli
+
+    analysis_cli.register(sub)
     return parser
 
 
