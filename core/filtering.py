@@ -1,0 +1,365 @@
+"""Low-pass smoothing and differentiation of sampled signals.
+
+Three methods, chosen by :class:`FilterSpec`:
+
+``"spline"`` (default)
+    Quintic natural smoothing spline with Woltring's GCVSPL behaviour (half-order m = 3, the
+    penalty on the 3rd derivative). It minimises, per channel, over a segment of samples t_i,
+
+        sum_i w_i (y_i - s(t_i))^2 + p * integral (s'''(t))^2 dt,    w_i = 1 (0 for a bridged NaN)
+
+    and its 1st/2nd derivatives are the spline's own (analytic). Woltring (1986): for equally
+    spaced, unit-weight data with sampling interval T the smoother's transfer function is
+
+        H(omega) = 1 / (1 + (omega/omega0)^(2m)),   omega0 = (p*T)^(-1/(2m)),   m = 3,
+
+    so omega0 is the point where H = 0.5 (-6 dB), and -3 dB (H = 1/sqrt(2)) lies at
+    omega0 * (sqrt(2) - 1)^(1/6) = 0.863 omega0. **cutoff_hz names the H = 0.5 (-6 dB) point.**
+    Woltring's relation is the continuous-time limit; for sampled data the exact response is
+    H(theta) = 1 / (1 + lam * (2 sin(theta/2))^6 / B5(theta)), theta = omega*T, lam = p / T^5,
+    B5 the sampled quintic B-spline symbol. p is chosen from this exact form so that H = 0.5
+    exactly at the cutoff for any rate; it equals Woltring's p = 1 / (T (2 pi f_c)^6) to a
+    relative 3e-5 at f_c/f_s = 0.06 (6 Hz at 100 Hz), 2e-4 at 0.1, 7e-3 at 0.2
+    (see :func:`spline_p`).
+
+``"butterworth"``
+    Zero-lag Butterworth: ``scipy.signal.butter(butterworth_order, cutoff_hz)`` run forward and
+    backward (``sosfiltfilt``). The double pass squares the magnitude: |H| = 1 / (1 + (w/w_c)^(2n))
+    with w the pre-warped frequency, i.e. effective order 2n, H = 0.5 (-6 dB) at cutoff_hz — the same
+    point the spline's cutoff names — and -3 dB at cutoff_hz * (sqrt(2) - 1)^(1/(2n)) (0.896 cutoff for
+    n = 4). Derivatives: the interpolating natural quintic spline through the filtered samples.
+
+``"none"``
+    The data unchanged; derivatives from the interpolating natural quintic spline through them
+    (exact for polynomials of degree <= 5 away from the ends, consistent with x by construction).
+
+Gaps (all methods): x is cut into segments at leading/trailing NaN and at interior NaN runs longer
+than ``max_gap_frames``; each segment is processed on its own, so no output depends on data across a
+long gap. Interior runs of <= max_gap_frames NaN are bridged by the spline (zero weight; for
+"butterworth" the smoothing spline at the same cutoff fills them before filtering; for "none" the
+interpolating spline). Samples in long gaps, outside the first/last valid sample and in segments with
+fewer than 3 valid samples stay NaN. :func:`valid_mask` gives the frames with a value in every channel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import BSpline, make_interp_spline
+from scipy.linalg import solveh_banded
+from scipy.signal import butter, sosfiltfilt
+
+from core.errors import ParameterError
+
+Method = Literal["spline", "butterworth", "none"]
+FloatArray = NDArray[np.float64]
+ArrayLike = Any  # numpy array-like: lists and arrays both accepted
+
+_METHODS = ("spline", "butterworth", "none")
+_M = 3  # half-order: quintic spline (degree 2m-1), penalty on the m-th derivative
+_MIN_VALID = _M  # fewest valid samples a segment needs (the penalty's null space has dimension m)
+
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """How to smooth: method, cutoff (Hz, the H = 0.5 / -6 dB point), Butterworth order, gap rule.
+
+    ``butterworth_order`` is the order of the designed filter (each pass); ``max_gap_frames`` is the
+    longest interior NaN run (samples) that is bridged.
+    """
+
+    method: Method = "spline"
+    cutoff_hz: float = 6.0
+    butterworth_order: int = 4
+    max_gap_frames: int = 10
+
+    def __post_init__(self) -> None:
+        if self.method not in _METHODS:
+            raise ParameterError("method", f"must be one of {', '.join(_METHODS)}, got {self.method!r}")
+        c = self.cutoff_hz
+        if isinstance(c, bool) or not isinstance(c, int | float) or not np.isfinite(c) or c <= 0:
+            raise ParameterError("cutoff_hz", f"must be a finite frequency > 0 Hz, got {c!r}")
+        o = self.butterworth_order
+        if isinstance(o, bool) or not isinstance(o, int | np.integer) or not 1 <= o <= 10:
+            raise ParameterError("butterworth_order", f"must be an integer from 1 to 10, got {o!r}")
+        g = self.max_gap_frames
+        if isinstance(g, bool) or not isinstance(g, int | np.integer) or g < 0:
+            raise ParameterError("max_gap_frames", f"must be an integer >= 0, got {g!r}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Provenance record: the spec's fields plus the conventions needed to reproduce the result."""
+        d: dict[str, Any] = asdict(self)
+        d["cutoff_hz"] = float(self.cutoff_hz)
+        d["butterworth_order"] = int(self.butterworth_order)
+        d["max_gap_frames"] = int(self.max_gap_frames)
+        d["cutoff_point"] = "H=0.5 (-6 dB)"
+        d["derivatives"] = {
+            "spline": "analytic, quintic smoothing spline (m=3)",
+            "butterworth": "interpolating natural quintic spline of the filtered samples",
+            "none": "interpolating natural quintic spline of the samples",
+        }[self.method]
+        return d
+
+
+def spline_p(cutoff_hz: float, rate_hz: float) -> float:
+    """Smoothing parameter p (s^5) of the quintic spline whose sampled response is 0.5 at ``cutoff_hz``.
+
+    Woltring's continuous-time value is ``1 / (T * (2 pi cutoff_hz)^6)``, T = 1/rate_hz.
+    """
+    _check_rate(rate_hz, cutoff_hz)
+    T = 1.0 / rate_hz
+    return _lam(cutoff_hz / rate_hz) * T**5
+
+
+def lowpass(x: ArrayLike, rate_hz: float, spec: FilterSpec | None = None) -> FloatArray:
+    """Low-pass ``x`` along axis 0.
+
+    x: ``(n, ...)`` any unit (e.g. ``(n_frames, n_markers, 3) m``), sampled at ``rate_hz`` (Hz).
+    Returns the same shape and unit; NaN as described in the module docstring.
+    """
+    return _run(x, rate_hz, spec or FilterSpec(), derivatives=False)[0]
+
+
+def smooth_derivatives(
+    x: ArrayLike, rate_hz: float, spec: FilterSpec | None = None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Smoothed ``x`` and its 1st and 2nd time derivatives.
+
+    x: ``(n, ...)`` unit u, sampled at ``rate_hz`` (Hz). Returns ``(x_s, xd, xdd)``, each ``(n, ...)``,
+    in u, u/s and u/s^2; NaN wherever x_s is NaN.
+    """
+    x_s, xd, xdd = _run(x, rate_hz, spec or FilterSpec(), derivatives=True)
+    assert xd is not None and xdd is not None
+    return x_s, xd, xdd
+
+
+def valid_mask(x: ArrayLike, spec: FilterSpec | None = None) -> NDArray[np.bool_]:
+    """``(n,)`` bool: True where every channel of ``x`` (``(n, ...)``) is measured or bridgeable.
+
+    False on frames in a gap longer than ``max_gap_frames``, before the first / after the last valid
+    sample, or in a segment with fewer than 3 valid samples — exactly the frames where
+    :func:`lowpass` returns NaN in some channel.
+    """
+    spec = spec or FilterSpec()
+    a = _as_array(x)
+    n = a.shape[0]
+    finite = np.isfinite(a.reshape(n, -1))
+    out = np.ones(n, dtype=bool)
+    for pattern in _unique_patterns(finite):
+        covered = np.zeros(n, dtype=bool)
+        for lo, hi in _segments(pattern, spec.max_gap_frames):
+            covered[lo:hi] = True
+        out &= covered
+    return out
+
+
+# --- internals -----------------------------------------------------------------------------------------
+
+
+def _as_array(x: ArrayLike) -> FloatArray:
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ParameterError("x", f"must be a numeric array: {e}") from None
+    if a.ndim == 0:
+        raise ParameterError("x", "must have at least one axis (samples along axis 0)")
+    if np.isinf(a).any():
+        raise ParameterError("x", "contains infinite values (use NaN for missing samples)")
+    return a
+
+
+def _check_rate(rate_hz: float, cutoff_hz: float) -> None:
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, int | float | np.floating | np.integer):
+        raise ParameterError("rate_hz", f"must be a number, got {rate_hz!r}")
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise ParameterError("rate_hz", f"must be a finite rate > 0 Hz, got {rate_hz!r}")
+    if cutoff_hz >= rate_hz / 2:
+        raise ParameterError(
+            "cutoff_hz", f"{cutoff_hz} Hz is not below the Nyquist frequency {rate_hz / 2} Hz"
+        )
+
+
+def _segments(finite: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]]:
+    """[lo, hi) index ranges that start and end on a valid sample, cut at NaN runs > max_gap."""
+    idx = np.flatnonzero(finite)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap)
+    starts = np.r_[idx[0], idx[breaks + 1]]
+    stops = np.r_[idx[breaks], idx[-1]] + 1
+    out = []
+    for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
+        if np.count_nonzero(finite[lo:hi]) >= _MIN_VALID:
+            out.append((lo, hi))
+    return out
+
+
+def _unique_patterns(finite: NDArray[np.bool_]) -> list[NDArray[np.bool_]]:
+    return [finite[:, cols[0]] for cols in _group_columns(finite).values()]
+
+
+def _group_columns(finite: NDArray[np.bool_]) -> dict[bytes, list[int]]:
+    """Columns sharing one NaN pattern share one factorisation."""
+    groups: dict[bytes, list[int]] = {}
+    packed = np.packbits(finite, axis=0)
+    for j in range(finite.shape[1]):
+        groups.setdefault(packed[:, j].tobytes(), []).append(j)
+    return groups
+
+
+def _run(
+    x: ArrayLike, rate_hz: float, spec: FilterSpec, *, derivatives: bool
+) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+    if not isinstance(spec, FilterSpec):
+        raise ParameterError("spec", f"must be a FilterSpec, got {type(spec).__name__}")
+    a = _as_array(x)
+    _check_rate(rate_hz, spec.cutoff_hz if spec.method != "none" else 0.0)
+    shape = a.shape
+    n = shape[0]
+    y = a.reshape(n, -1)
+    finite = np.isfinite(y)
+    out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
+    T = 1.0 / float(rate_hz)
+    for cols in _group_columns(finite).values():
+        pattern = finite[:, cols[0]]
+        for lo, hi in _segments(pattern, spec.max_gap_frames):
+            seg = y[lo:hi, cols]
+            w = pattern[lo:hi]
+            res = _process(seg, w, T, spec, derivatives)
+            for o, r in zip(out, res, strict=True):
+                o[lo:hi, cols] = r
+    full = [o.reshape(shape) for o in out]
+    if derivatives:
+        return full[0], full[1], full[2]
+    return full[0], None, None
+
+
+def _process(
+    y: FloatArray, w: NDArray[np.bool_], T: float, spec: FilterSpec, derivatives: bool
+) -> list[FloatArray]:
+    """One segment (L, k) with validity w (L,): returns [x_s] or [x_s, xd, xdd]."""
+    if spec.method == "spline":
+        return _smoothing_spline(y, w, T, spec.cutoff_hz * T, derivatives)
+    if spec.method == "none":
+        t = np.arange(y.shape[0], dtype=np.float64) * T
+        if w.all():
+            xs = y.copy()
+        else:
+            q, r = _detrend(y, w, T)
+            xs = make_interp_spline(t[w], r[w], k=5, bc_type=_natural_bc(y.shape[1]), axis=0)(t) + q[0]
+            xs[w] = y[w]
+        return _interp_derivatives(xs, t) if derivatives else [xs]
+    # butterworth
+    if w.all():
+        filled = y
+    else:
+        filled = _smoothing_spline(y, w, T, spec.cutoff_hz * T, False)[0]
+        filled[w] = y[w]
+    xs = _butterworth(filled, spec.cutoff_hz * T, spec.butterworth_order)
+    if not derivatives:
+        return [xs]
+    return _interp_derivatives(xs, np.arange(y.shape[0], dtype=np.float64) * T)
+
+
+def _interp_derivatives(xs: FloatArray, t: FloatArray) -> list[FloatArray]:
+    q, r = _detrend(xs, np.ones(xs.shape[0], dtype=bool), t[1] - t[0] if t.size > 1 else 1.0)
+    s = make_interp_spline(t, r, k=5, bc_type=_natural_bc(r.shape[1]), axis=0)
+    return [xs, s(t, 1) + q[1], s(t, 2) + q[2]]
+
+
+def _natural_bc(k: int) -> tuple[list[tuple[int, FloatArray]], list[tuple[int, FloatArray]]]:
+    z = np.zeros(k)
+    return [(3, z), (4, z)], [(3, z), (4, z)]
+
+
+def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatArray], FloatArray]:
+    """Least-squares quadratic q through the valid samples, and y - q.
+
+    Every method here reproduces quadratics exactly (they are the penalty's null space), so
+    S(y) = q + S(y - q); working on the residual keeps the solve and the 2nd-derivative stencil
+    (which divides by T^2) from losing digits to a large offset or trend.
+    Returns ([q, q', q''] each (L, k), y - q with NaN where w is False).
+    """
+    L = y.shape[0]
+    h = max((L - 1) / 2.0, 1.0)
+    u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
+    V = np.stack([np.ones(L), u, u * u], axis=1)
+    coef = np.linalg.lstsq(V[w], y[w], rcond=None)[0]  # (3, k)
+    q = V @ coef
+    qd = (coef[1] + 2.0 * coef[2] * u[:, None]) / (h * T)
+    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)
+    return [q, qd, np.array(qdd)], y - q
+
+
+def _butterworth(y: FloatArray, fc_over_fs: float, order: int) -> FloatArray:
+    sos = butter(order, 2.0 * fc_over_fs, btype="low", output="sos")
+    n = y.shape[0]
+    padlen = min(3 * (2 * len(sos) + 1), n - 1)
+    return np.asarray(sosfiltfilt(sos, y, axis=0, padlen=padlen), dtype=np.float64)
+
+
+# --- quintic smoothing spline --------------------------------------------------------------------------
+#
+# s(u) = sum_i c_i B_i(u) in sample units u = t/T, uniform knots at every sample (also those in bridged
+# gaps) plus five on each side: L + 4 B-splines cover [0, L-1]. The normal equations
+# (B^T W B + lam G) c = B^T W y, G_ij = integral_0^{L-1} B_i''' B_j''' du, lam = p / T^5, form a banded
+# SPD system (half-bandwidth 5) that is positive definite when >= 3 samples have weight. Because the
+# minimiser over all functions is a natural spline with knots at the samples, and that spline lies in
+# this space, the finite problem gives it exactly (natural end conditions come out by themselves).
+
+
+def _lam(theta_c_cycles: float) -> float:
+    """lam = p/T^5 such that the sampled response is 0.5 at theta_c = 2 pi f_c T."""
+    th = 2.0 * np.pi * theta_c_cycles
+    b5 = (66.0 + 52.0 * np.cos(th) + 2.0 * np.cos(2.0 * th)) / 120.0
+    return float(b5 / (2.0 * np.sin(th / 2.0)) ** 6)
+
+
+@lru_cache(maxsize=1)
+def _stencils() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Values, 1st, 2nd derivatives of the 5 B-splines non-zero at a knot; the 6x6 element Gram."""
+    b = BSpline.basis_element(np.arange(7.0), extrapolate=False)  # support [0, 6], centre 3
+    pts = np.arange(1.0, 6.0)[::-1]  # B_{k+a}(k) = b(k - (k+a) + 5) = b(5 - a), a = 0..4
+    v0, v1, v2 = (np.asarray(b(pts, nu), dtype=np.float64) for nu in (0, 1, 2))
+    # element Gram over one knot interval [0, 1]: B_{a}, a = 0..5, i.e. b(u + 5 - a); 3rd derivative is
+    # quadratic, so a 3-point Gauss rule integrates the product exactly
+    g, gw = np.polynomial.legendre.leggauss(3)
+    u = 0.5 * (g + 1.0)
+    d3 = np.stack([np.asarray(b(u + 5.0 - a, 3), dtype=np.float64) for a in range(6)])  # (6, 3)
+    E = (d3 * (0.5 * gw)) @ d3.T
+    return v0, v1, v2, E
+
+
+def _smoothing_spline(
+    y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
+) -> list[FloatArray]:
+    L = y.shape[0]
+    v0, v1, v2, E = _stencils()
+    lam = _lam(fc_over_fs)
+    N = L + 4
+    wf = w.astype(np.float64)
+    ab = np.zeros((6, N))  # upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j
+    for a in range(6):
+        for b_ in range(a, 6):
+            ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
+    for a in range(5):
+        for b_ in range(a, 5):
+            ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * wf
+    q, r = _detrend(y, w, T)
+    yw = np.where(w[:, None], r, 0.0)
+    rhs = np.zeros((N, y.shape[1]))
+    for a in range(5):
+        rhs[a : a + L] += v0[a] * yw
+    c = solveh_banded(ab, rhs, check_finite=False)
+    stencils = (v0, v1 / T, v2 / T**2) if derivatives else (v0,)
+    out = []
+    for v, qk in zip(stencils, q, strict=False):
+        s = qk + v[0] * c[0:L]
+        for a in range(1, 5):
+            s += v[a] * c[a : a + L]
+        out.append(s)
+    return out
