@@ -1,0 +1,673 @@
+"""The whole pipeline: a Trial in, joint angles, moments, powers and gait cycles out.
+
+``analyze(trial, subject=..., options=...)`` runs every stage; ``run_variant`` reruns only the
+segment parameters, the RNEA and the cycles on the stored kinematic state, which is what makes a
+what-if study fast. ``result_to_json`` gives the ``gaitid.result/1`` document (docs/result-schema.md).
+
+Smoothing is applied to the chain coordinates q (root translation, upper-body orientation and the
+joint angles), as in the paper: q, q̇ and q̈ are then the value and analytic derivatives of one
+spline and are mutually consistent by construction. The ground reaction is attached to the
+measured foot frame (force and lever arm resolved in it), so the COP-to-ankle lever arm does not
+depend on the rigid chain's constant segment lengths.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from core import cycles as cyc
+from core.errors import NoForcePlatesError, ParameterError
+from core.filtering import FilterSpec, smooth_derivatives
+from core.forceplates import assign_plates, foot_wrenches
+from core.frames import SegmentPoses, segment_poses
+from core.kinematics import chain_coordinates, clinical_angles, joint_angles
+from core.model import ChainData, build_model
+from core.rnea import joint_moments, joint_reaction_forces, rnea
+from core.segments import segment_parameters
+from core.trial import Event, Side, Subject, Trial
+
+SCHEMA = "gaitid.result/1"
+SIDES: tuple[Side, Side] = ("left", "right")
+JOINTS = ("hip", "knee", "ankle")
+DISTAL = {"hip": "thigh", "knee": "shank", "ankle": "foot"}
+PROXIMAL = {"hip": "pelvis", "knee": "thigh", "ankle": "shank"}
+# Internal moment resolved in the distal frame (x anterior, y left, z up) -> clinical planes.
+# Sagittal: extensor + at hip and knee, plantarflexor + at ankle: +My, -My, +My.
+SAGITTAL_SIGN = {"hip": 1.0, "knee": -1.0, "ankle": 1.0}
+# Frontal abductor +, transverse internal rotator +: mirrored between sides (y points left).
+FRONTAL_SIGN = {"left": 1.0, "right": -1.0}
+TRANSVERSE_SIGN = {"left": -1.0, "right": 1.0}
+CONVENTIONS = {
+    "moments": "internal (proximal segment on distal), about the joint centre, distal frame",
+    "sagittal": "extensor + (hip, knee), plantarflexor + (ankle)",
+    "frontal": "abductor +",
+    "transverse": "internal rotator +",
+    "angles": "flexion +, adduction +, internal rotation +; ankle dorsiflexion +",
+    "units": "angles deg, moments N·m and N·m/kg, powers W/kg, forces N, time s",
+}
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("gaitid")
+    except Exception:  # pragma: no cover - running from a source tree without metadata
+        return "0+unknown"
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """Options of one analysis; all keyword-only at construction.
+
+    frames: segment frames from the file's own segment points, from markers, or automatic.
+    filter: smoothing of the chain coordinates and (same filter) of the plate channels.
+    params: segment parameters as in P.json (docs/cli.md); None = the table's defaults.
+    plates: manual plate assignment {plate index: "left" | "right" | "unusable"}.
+    label_map: lab marker names -> gaitid (CGM) names.
+    moment_frame: frame the moment vectors are resolved in ("distal", "proximal", "lab").
+    convention: "internal" (net muscle, default) or "external" moments.
+    """
+
+    frames: Literal["auto", "file", "markers"] = "auto"
+    filter: FilterSpec = field(default_factory=FilterSpec)
+    params: Mapping[str, Any] | None = None
+    plates: Mapping[int, str] | None = None
+    label_map: Mapping[str, str] | None = None
+    moment_frame: Literal["distal", "proximal", "lab"] = "distal"
+    convention: Literal["internal", "external"] = "internal"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "frames": self.frames,
+            "filter": self.filter.as_dict(),
+            "params": dict(self.params) if self.params else None,
+            "plates": {str(k): v for k, v in self.plates.items()} if self.plates else None,
+            "label_map": dict(self.label_map) if self.label_map else None,
+            "moment_frame": self.moment_frame,
+            "convention": self.convention,
+        }
+
+
+@dataclass(frozen=True)
+class KinematicState:
+    """What a what-if variant needs, independent of the C3D: smoothed chain coordinates, the
+    measured segment geometry and the ground reaction already attached to the feet.
+
+    q, qd, qdd: (n, 24) m, m/s, m/s² / rad, rad/s, rad/s². offsets: joint name -> (3,) m in the
+    parent frame (measured). lengths: segment -> m (measured). foot_load: side -> (force_local
+    (n,3) N, moment_local (n,3) N·m about the ankle, foot frame). base_valid: side -> (n,) bool.
+    """
+
+    time_s: np.ndarray
+    rate_hz: float
+    first_frame: int
+    mass_kg: float
+    height_m: float | None
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    offsets: dict[str, np.ndarray]
+    lengths: dict[str, float]
+    foot_load: dict[str, tuple[np.ndarray, np.ndarray]]
+    base_valid: dict[str, np.ndarray]
+    events: tuple[Event, ...]
+    meta: dict[str, Any]
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Flat name -> array mapping for np.savez_compressed (no pickles)."""
+        out: dict[str, np.ndarray] = {
+            "time_s": self.time_s,
+            "q": self.q,
+            "qd": self.qd,
+            "qdd": self.qdd,
+        }
+        for k, v in self.offsets.items():
+            out[f"offset__{k}"] = np.asarray(v)
+        for side, (f, m) in self.foot_load.items():
+            out[f"foot_force__{side}"] = f
+            out[f"foot_moment__{side}"] = m
+        for side, v in self.base_valid.items():
+            out[f"base_valid__{side}"] = v
+        header = {
+            "rate_hz": self.rate_hz,
+            "first_frame": self.first_frame,
+            "mass_kg": self.mass_kg,
+            "height_m": self.height_m,
+            "lengths": self.lengths,
+            "events": [[e.time_s, e.side, e.kind, e.source] for e in self.events],
+            "meta": self.meta,
+        }
+        out["header_json"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> KinematicState:
+        header = json.loads(bytes(np.asarray(arrays["header_json"], dtype=np.uint8)).decode())
+        offsets = {k[len("offset__"):]: np.asarray(v) for k, v in arrays.items() if k.startswith("offset__")}
+        foot_load = {
+            side: (np.asarray(arrays[f"foot_force__{side}"]), np.asarray(arrays[f"foot_moment__{side}"]))
+            for side in SIDES
+        }
+        base_valid = {side: np.asarray(arrays[f"base_valid__{side}"], dtype=bool) for side in SIDES}
+        events = tuple(Event(float(t), s, k, src) for t, s, k, src in header["events"])
+        return cls(
+            time_s=np.asarray(arrays["time_s"]),
+            rate_hz=float(header["rate_hz"]),
+            first_frame=int(header["first_frame"]),
+            mass_kg=float(header["mass_kg"]),
+            height_m=header["height_m"],
+            q=np.asarray(arrays["q"]),
+            qd=np.asarray(arrays["qd"]),
+            qdd=np.asarray(arrays["qdd"]),
+            offsets=offsets,
+            lengths={k: float(v) for k, v in header["lengths"].items()},
+            foot_load=foot_load,
+            base_valid=base_valid,
+            events=events,
+            meta=header["meta"],
+        )
+
+
+@dataclass(frozen=True)
+class SideResult:
+    """Per-frame outputs of one leg (n frames) and its gait cycles."""
+
+    angles_deg: dict[str, np.ndarray]  # joint -> (n, 3) flexion, adduction, internal rotation
+    moments_nm: dict[str, np.ndarray]  # joint -> (n, 3) sagittal, frontal, transverse (N·m)
+    moments_nm_per_kg: dict[str, np.ndarray]
+    tau_nm: dict[str, np.ndarray]  # joint -> (n, 3) the paper's τ (chain signs, N·m)
+    joint_forces_n: dict[str, np.ndarray]  # joint -> (n, 3) lab frame, on the distal segment
+    powers_w_per_kg: dict[str, np.ndarray]  # joint -> (n,)
+    moment_valid: np.ndarray  # (n,) bool
+    foot_strike_s: list[float]
+    foot_off_s: list[float]
+    cycles: list[dict[str, Any]]
+    cycle_mean: dict[str, Any]
+    cycle_sd: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Result:
+    """Everything one analysis produced, plus the state a variant reuses."""
+
+    state: KinematicState
+    options: AnalysisOptions
+    params: dict[str, Any]
+    sides: dict[str, SideResult]
+    residual_force_n: np.ndarray  # (n, 3) lab frame
+    residual_moment_nm: np.ndarray  # (n, 3) lab frame
+    ground_reaction: dict[str, dict[str, np.ndarray]]
+    reference: dict[str, Any] | None
+    provenance: dict[str, Any]
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        return self.state.to_arrays()
+
+
+# --------------------------------------------------------------------------- subject
+
+
+def merge_subject(from_file: Subject, given: Subject | None) -> Subject:
+    """Values the user gave win over those stored in the file."""
+    if given is None:
+        return from_file
+    updates = {k: v for k, v in vars(given).items() if v not in (None, {})}
+    return replace(from_file, **updates)
+
+
+def _check_mass(subject: Subject) -> float:
+    m = subject.mass_kg
+    if m is None:
+        raise ParameterError("mass_kg", "body mass is required for joint moments (not in the file)")
+    if not np.isfinite(m) or m <= 0 or m > 500:
+        raise ParameterError("mass_kg", f"body mass must be between 0 and 500 kg, got {m}")
+    return float(m)
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Constant joint offsets in the parent frame (median over frames) and segment lengths."""
+    jc = poses.joint_centres
+    pel = poses.poses["pelvis"]
+    offsets: dict[str, np.ndarray] = {}
+    lengths: dict[str, float] = {}
+
+    def local(parent: str, point: np.ndarray) -> np.ndarray:
+        pose = poses.poses[parent]
+        v = np.einsum("nji,nj->ni", pose.rotation, point - pose.origin)
+        return np.nanmedian(v, axis=0)
+
+    for side in SIDES:
+        offsets[f"{side}_hip"] = local("pelvis", jc[f"{side}_hip"])
+        offsets[f"{side}_knee"] = local(f"{side}_thigh", jc[f"{side}_knee"])
+        offsets[f"{side}_ankle"] = local(f"{side}_shank", jc[f"{side}_ankle"])
+        lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
+        lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
+        toe = poses.distal_points[f"{side}_foot"]
+        lengths[f"{side}_foot"] = float(np.nanmedian(np.linalg.norm(toe - jc[f"{side}_ankle"], axis=1)))
+    lengths["pelvis"] = float(np.linalg.norm(offsets["left_hip"] - offsets["right_hip"]))
+    del pel
+    if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
+        bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
+        raise ParameterError("segments", f"segment length could not be measured for {', '.join(bad)}")
+    return offsets, lengths
+
+
+def _stance_mask(events: tuple[Event, ...], side: Side, time_s: np.ndarray) -> np.ndarray:
+    """(n,) int: 1 in stance, 0 in swing, -1 where the events do not tell."""
+    ev = sorted((e for e in events if e.side == side), key=lambda e: e.time_s)
+    state = np.full(time_s.shape, -1, dtype=np.int8)
+    for a, b in zip(ev, ev[1:], strict=False):
+        sel = (time_s >= a.time_s) & (time_s < b.time_s)
+        state[sel] = 1 if a.kind == "foot_strike" else 0
+    if ev:
+        last = ev[-1]
+        sel = time_s >= last.time_s
+        # after the last foot off the foot swings until the next strike (at most a swing's length)
+        if last.kind == "foot_off":
+            state[sel & (time_s < last.time_s + 0.5)] = 0
+        first = ev[0]
+        sel0 = time_s < first.time_s
+        if first.kind == "foot_strike":
+            state[sel0 & (time_s >= first.time_s - 0.5)] = 0
+    return state
+
+
+def _foot_attachment(
+    poses: SegmentPoses, loads: Mapping[str, Any], n: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Ground reaction on each foot resolved in the measured foot frame, moment about the ankle."""
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for side in SIDES:
+        pose = poses.poses[f"{side}_foot"]
+        load = loads.get(side)
+        if load is None:
+            out[side] = (np.zeros((n, 3)), np.zeros((n, 3)))
+            continue
+        force = np.nan_to_num(load.force)
+        cop = load.cop
+        arm = np.where(np.isfinite(cop), cop - pose.origin, 0.0)
+        moment = np.cross(arm, force) + np.nan_to_num(load.free_moment)
+        rt = np.swapaxes(pose.rotation, 1, 2)
+        f_local = np.einsum("nij,nj->ni", rt, force)
+        m_local = np.einsum("nij,nj->ni", rt, moment)
+        out[side] = (np.nan_to_num(f_local), np.nan_to_num(m_local))
+    return out
+
+
+def _reference(trial: Trial) -> dict[str, Any] | None:
+    """Plug-in Gait outputs stored in the file, mapped to our names (values as stored)."""
+    outputs = trial.model_outputs
+    if not outputs:
+        return None
+    sides: dict[str, Any] = {}
+    for side, prefix in (("left", "L"), ("right", "R")):
+        entry: dict[str, Any] = {}
+        for joint in JOINTS:
+            cap = joint.capitalize()
+            mom = outputs.get(f"{prefix}{cap}Moment")
+            ang = outputs.get(f"{prefix}{cap}Angles")
+            pw = outputs.get(f"{prefix}{cap}Power")
+            if mom is not None:
+                entry.setdefault("moments_nm_per_kg", {})[joint] = mom.values
+            if ang is not None:
+                entry.setdefault("angles_deg", {})[joint] = ang.values
+            if pw is not None:
+                entry.setdefault("powers_w_per_kg", {})[joint] = pw.values
+        if entry:
+            sides[side] = entry
+    if not sides:
+        return None
+    return {
+        "source": "Plug-in Gait (stored in the file)",
+        "conventions": "moments N·m/kg, internal, X sagittal extensor/plantarflexor +; angles deg",
+        "sides": sides,
+    }
+
+
+def analyze(
+    trial: Trial,
+    *,
+    subject: Subject | None = None,
+    static: Trial | None = None,
+    options: AnalysisOptions | None = None,
+) -> Result:
+    """Run the whole pipeline on one walking trial.
+
+    subject: anthropometrics that override the file's (mass_kg is required, from one or the other).
+    static: an optional static standing trial of the same subject (foot offsets).
+    Raises CoreError subclasses for bad input (no plates, missing markers, absurd parameters).
+    """
+    options = options or AnalysisOptions()
+    subj = merge_subject(trial.subject, subject)
+    mass = _check_mass(subj)
+    if not trial.plates:
+        raise NoForcePlatesError("the trial has no force plates: joint moments need ground reactions")
+
+    poses = segment_poses(
+        trial, source=options.frames, label_map=dict(options.label_map or {}) or None, static=static,
+        subject=subj,
+    )
+    offsets, lengths = _segment_lengths(poses)
+
+    assignment = assign_plates(trial, override=dict(options.plates) if options.plates else None)
+    loads = foot_wrenches(trial, assignment)
+    from core.events import detect_events
+
+    events = detect_events(trial, assignment)
+
+    n = trial.n_frames
+    q_raw = chain_coordinates(poses)
+    q, qd, qdd = smooth_derivatives(q_raw, trial.rate_hz, options.filter)
+    feet = _foot_attachment(poses, loads, n)
+
+    time_s = trial.time_s
+    base_valid: dict[str, np.ndarray] = {}
+    for side in SIDES:
+        load = loads.get(side)
+        stance = _stance_mask(events, side, time_s)
+        on_plate = np.asarray(load.on_plate, bool) if load is not None else np.zeros(n, bool)
+        invalid = np.asarray(load.invalid, bool) if load is not None else np.zeros(n, bool)
+        # valid: swing with no load, or on one usable plate alone; anything else has no moment.
+        contact_ok = np.where(on_plate, ~invalid, stance == 0)
+        base_valid[side] = contact_ok & np.asarray(poses.valid, bool)
+
+    state = KinematicState(
+        time_s=time_s,
+        rate_hz=float(trial.rate_hz),
+        first_frame=int(trial.first_frame),
+        mass_kg=mass,
+        height_m=subj.height_m,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        offsets=offsets,
+        lengths=lengths,
+        foot_load=feet,
+        base_valid=base_valid,
+        events=tuple(events),
+        meta={
+            "frames_source": poses.source,
+            "assumed": {k: float(v) for k, v in poses.assumed.items()},
+            "plates": {str(k): v for k, v in assignment.sides.items()},
+            "plate_reasons": {str(k): v for k, v in assignment.reasons.items()},
+        },
+    )
+    ground = {
+        side: {
+            "force_n": np.asarray(loads[side].force) if side in loads else np.zeros((n, 3)),
+            "cop_m": np.asarray(loads[side].cop) if side in loads else np.full((n, 3), np.nan),
+        }
+        for side in SIDES
+    }
+    return _dynamics(state, options=options, ground=ground, reference=_reference(trial))
+
+
+def run_variant(result: Result, params: Mapping[str, Any]) -> Result:
+    """The same trial with other segment parameters (P.json): segments + RNEA + cycles only."""
+    options = replace(result.options, params=params)
+    return _dynamics(result.state, options=options, ground=result.ground_reaction, reference=result.reference)
+
+
+def run_variant_from_arrays(arrays: Mapping[str, np.ndarray], params: Mapping[str, Any], *,
+                            options: AnalysisOptions | None = None) -> Result:
+    """A variant from a stored state (``Result.state_arrays()``), without the C3D."""
+    state = KinematicState.from_arrays(arrays)
+    options = replace(options or AnalysisOptions(), params=params)
+    return _dynamics(state, options=options, ground=None, reference=None)
+
+
+def _scaled_offsets(state: KinematicState, inertias: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """Measured offsets, with the distal joint moved when a segment's length was changed."""
+    offsets = {k: np.array(v, float) for k, v in state.offsets.items()}
+    for side in SIDES:
+        for seg, joint in ((f"{side}_thigh", f"{side}_knee"), (f"{side}_shank", f"{side}_ankle")):
+            measured = state.lengths[seg]
+            wanted = float(inertias[seg].length_m)
+            if measured > 0 and abs(wanted - measured) > 1e-12:
+                offsets[joint] = offsets[joint] * (wanted / measured)
+    return offsets
+
+
+def _dynamics(
+    state: KinematicState,
+    *,
+    options: AnalysisOptions,
+    ground: Mapping[str, Mapping[str, np.ndarray]] | None,
+    reference: dict[str, Any] | None,
+) -> Result:
+    params = dict(options.params or {})
+    table = str(params.get("table", "winter"))
+    inertias = segment_parameters(state.mass_kg, state.lengths, table=table, params=params)
+    offsets = _scaled_offsets(state, inertias)
+    model = build_model(inertias, offsets)
+    n = state.q.shape[0]
+    data = ChainData(model, n)
+    f_ext = {f"{side}_foot": state.foot_load[side] for side in SIDES}
+    tau = rnea(model, data, state.q, state.qd, state.qdd, f_ext)
+
+    angles_chain = joint_angles_from_q(model, state.q)
+    clinical = clinical_angles(angles_chain)
+    sides: dict[str, SideResult] = {}
+    for side in SIDES:
+        sides[side] = _side_outputs(model, data, tau, state, side, clinical, options)
+
+    root = model.joint_index["root"]
+    root_tau = tau[:, root]
+    residual_force = root_tau[:, [1, 0, 2]]  # J1..J3 are Y, X, Z: reorder to x, y, z
+    residual_moment = _root_moment_lab(model, data)
+    provenance = {
+        "gaitid_version": _version(),
+        "options": options.as_dict(),
+        "filter": options.filter.as_dict(),
+        "table": table,
+        "frames_source": state.meta.get("frames_source"),
+        "assumed": state.meta.get("assumed", {}),
+        "plates": state.meta.get("plates", {}),
+        "plate_reasons": state.meta.get("plate_reasons", {}),
+        "smoothed": "chain coordinates q (root translation, upper-body orientation, joint angles)",
+    }
+    if ground is None:
+        ground = {side: {} for side in SIDES}
+    return Result(
+        state=state,
+        options=options,
+        params=params,
+        sides=sides,
+        residual_force_n=residual_force,
+        residual_moment_nm=residual_moment,
+        ground_reaction={k: dict(v) for k, v in ground.items()},
+        reference=reference,
+        provenance=provenance,
+    )
+
+
+def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Chain-sign joint angles (n, 3) rad per joint from the (smoothed) coordinates."""
+    out = {}
+    for side in SIDES:
+        for joint in JOINTS:
+            out[f"{side}_{joint}"] = q[:, model.joint_index[f"{side}_{joint}"]]
+    out["upper_body"] = q[:, model.joint_index["root"]][:, 3:6]
+    return out
+
+
+def _root_moment_lab(model: Any, data: Any) -> np.ndarray:
+    """Residual moment at the root in the lab frame, N·m (what J4..J6 had to supply)."""
+    return np.asarray(data.joint_moment_lab[model.joint_index["root_rotation_joint"]])
+
+
+def _planes(m_distal: np.ndarray, side: str, joint: str) -> np.ndarray:
+    """(n, 3) distal-frame moment vector -> [sagittal, frontal, transverse] clinical signs."""
+    return np.stack(
+        [
+            SAGITTAL_SIGN[joint] * m_distal[:, 1],
+            FRONTAL_SIGN[side] * m_distal[:, 0],
+            TRANSVERSE_SIGN[side] * m_distal[:, 2],
+        ],
+        axis=1,
+    )
+
+
+def _side_outputs(
+    model: Any,
+    data: Any,
+    tau: np.ndarray,
+    state: KinematicState,
+    side: Side,
+    clinical: Mapping[str, np.ndarray],
+    options: AnalysisOptions,
+) -> SideResult:
+    mass = state.mass_kg
+    valid = state.base_valid[side] & np.all(np.isfinite(state.q), axis=1)
+    angles: dict[str, np.ndarray] = {}
+    moments: dict[str, np.ndarray] = {}
+    moments_kg: dict[str, np.ndarray] = {}
+    taus: dict[str, np.ndarray] = {}
+    forces: dict[str, np.ndarray] = {}
+    powers: dict[str, np.ndarray] = {}
+    for joint in JOINTS:
+        name = f"{side}_{joint}"
+        angles[joint] = np.asarray(clinical[name])
+        m_internal_distal = joint_moments(model, data, name, frame="distal", convention="internal")
+        planes = _planes(m_internal_distal, side, joint)
+        if options.convention == "external":
+            planes = -planes
+        if options.moment_frame != "distal":
+            vec = joint_moments(model, data, name, frame=options.moment_frame, convention=options.convention)
+            planes = vec  # resolved components (x, y, z) of the requested frame, not clinical planes
+        moments[joint] = np.where(valid[:, None], planes, np.nan)
+        moments_kg[joint] = moments[joint] / mass
+        taus[joint] = np.where(valid[:, None], tau[:, model.joint_index[name]], np.nan)
+        forces[joint] = np.where(valid[:, None], joint_reaction_forces(model, data, name), np.nan)
+        # Power = internal moment · relative angular velocity (lab frame), W/kg.
+        m_lab = joint_moments(model, data, name, frame="lab", convention="internal")
+        w_rel = data.omega_lab[model.body_index[f"{side}_{DISTAL[joint]}"]] - data.omega_lab[
+            model.body_index["upper_body" if joint == "hip" else f"{side}_{PROXIMAL[joint]}"]
+        ]
+        p = np.einsum("ni,ni->n", m_lab, w_rel) / mass
+        powers[joint] = np.where(valid, p, np.nan)
+
+    strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
+    offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
+    cycles, mean, sd = _cycles(state, side, angles, moments_kg, powers, valid)
+    return SideResult(
+        angles_deg=angles,
+        moments_nm=moments,
+        moments_nm_per_kg=moments_kg,
+        tau_nm=taus,
+        joint_forces_n=forces,
+        powers_w_per_kg=powers,
+        moment_valid=valid,
+        foot_strike_s=sorted(strikes),
+        foot_off_s=sorted(offs),
+        cycles=cycles,
+        cycle_mean=mean,
+        cycle_sd=sd,
+    )
+
+
+def _cycles(
+    state: KinematicState,
+    side: Side,
+    angles: Mapping[str, np.ndarray],
+    moments_kg: Mapping[str, np.ndarray],
+    powers: Mapping[str, np.ndarray],
+    valid: np.ndarray,
+) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
+    t = state.time_s
+    out: list[dict[str, Any]] = []
+    groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
+    for c in cyc.split_cycles(state.events, side):
+        t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
+        if t0 < t[0] or t1 > t[-1]:
+            continue
+        inside = (t >= t0) & (t <= t1)
+        entry: dict[str, Any] = {
+            "start_s": float(t0),
+            "end_s": float(t1),
+            "foot_off_pct": None if off is None else float(off),
+            "valid": bool(np.all(valid[inside])),
+        }
+        for key, group in groups.items():
+            entry[key] = {j: cyc.resample_cycle(t, v, t0, t1) for j, v in group.items()}
+        out.append(entry)
+    mean: dict[str, Any] = {"n_cycles": len(out)}
+    sd: dict[str, Any] = {"n_cycles": len(out)}
+    offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
+    mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
+    sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
+    for key, group in groups.items():
+        mean[key], sd[key] = {}, {}
+        for j in group:
+            stack = np.array([c[key][j] for c in out]) if out else np.empty((0, 101))
+            m, s = cyc.mean_sd(stack)
+            mean[key][j], sd[key][j] = m, s
+    return out, mean, sd
+
+
+# --------------------------------------------------------------------------- JSON
+
+
+def _jsonable(x: Any) -> Any:
+    """numpy -> lists with NaN as None, recursively."""
+    if isinstance(x, np.ndarray):
+        if x.dtype == bool:
+            return x.tolist()
+        arr = x.astype(float)
+        obj = arr.astype(object)
+        obj[~np.isfinite(arr)] = None
+        return obj.tolist()
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def result_to_json(result: Result) -> dict[str, Any]:
+    """The ``gaitid.result/1`` document (docs/result-schema.md); NaN -> null."""
+    st = result.state
+    sides: dict[str, Any] = {}
+    for side, sr in result.sides.items():
+        sides[side] = {
+            "angles_deg": sr.angles_deg,
+            "moments_nm_per_kg": sr.moments_nm_per_kg,
+            "moments_nm": sr.moments_nm,
+            "tau_nm": sr.tau_nm,
+            "joint_forces_n": sr.joint_forces_n,
+            "powers_w_per_kg": sr.powers_w_per_kg,
+            "moment_valid": sr.moment_valid,
+            "events": {"foot_strike_s": sr.foot_strike_s, "foot_off_s": sr.foot_off_s},
+            "cycles": sr.cycles,
+            "cycle_mean": sr.cycle_mean,
+            "cycle_sd": sr.cycle_sd,
+        }
+    doc = {
+        "schema": SCHEMA,
+        "subject": {"mass_kg": st.mass_kg, "height_m": st.height_m},
+        "point_rate_hz": st.rate_hz,
+        "first_frame": st.first_frame,
+        "time_s": st.time_s,
+        "provenance": result.provenance,
+        "conventions": CONVENTIONS,
+        "sides": sides,
+        "residuals": {"force_n": result.residual_force_n, "moment_nm": result.residual_moment_nm},
+        "ground_reaction": result.ground_reaction,
+        "reference": result.reference,
+    }
+    return _jsonable(doc)
