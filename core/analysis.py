@@ -25,7 +25,7 @@ from core.errors import NoForcePlatesError, ParameterError
 from core.filtering import FilterSpec, smooth_derivatives
 from core.forceplates import assign_plates, foot_wrenches
 from core.frames import SegmentPoses, segment_poses
-from core.kinematics import chain_coordinates, clinical_angles, joint_angles
+from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
 from core.rnea import joint_moments, joint_reaction_forces, rnea
 from core.segments import segment_parameters

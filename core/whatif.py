@@ -28,7 +28,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     "com_distal": _each_leg_segment(com_fraction=1.0),
     "length_plus_10pct": {"segments": {s: {"length_scale": 1.1} for s in LEG_SEGMENTS if "foot" not in s}},
     "length_minus_10pct": {"segments": {s: {"length_scale": 0.9} for s in LEG_SEGMENTS if "foot" not in s}},
-    "added_4kg_left_shank": {"added_masses": [{"segment": "left_shank", "mass_kg": 4.0, "position_fraction": 0.5}]},
+    "added_4kg_left_shank": {
+        "added_masses": [{"segment": "left_shank", "mass_kg": 4.0, "position_fraction": 0.5}]
+    },
 }
 
 
