@@ -417,6 +417,11 @@ def run_variant(result: Result, params: Mapping[str, Any]) -> Result:
     return _dynamics(result.state, options=options, ground=result.ground_reaction, reference=result.reference)
 
 
+def run_state(state: KinematicState, *, options: AnalysisOptions | None = None) -> Result:
+    """Segments + RNEA + cycles on a given kinematic state (e.g. an exact synthetic one)."""
+    return _dynamics(state, options=options or AnalysisOptions(), ground=None, reference=None)
+
+
 def run_variant_from_arrays(arrays: Mapping[str, np.ndarray], params: Mapping[str, Any], *,
                             options: AnalysisOptions | None = None) -> Result:
     """A variant from a stored state (``Result.state_arrays()``), without the C3D."""

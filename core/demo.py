@@ -12,11 +12,15 @@ gives the moments the pipeline must recover from the file.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from core.kinematics import rot_yxz
 from core.trial import Event, Subject
+
+if TYPE_CHECKING:
+    from core.analysis import KinematicState
 
 GRAVITY = 9.81
 SIDE_SIGN = {"left": 1.0, "right": -1.0}  # +y is the subject's left
@@ -289,3 +293,42 @@ def make_demo_c3d_bytes(**kwargs: float) -> bytes:
     from core.io.c3d_write import demo_to_c3d_bytes
 
     return demo_to_c3d_bytes(make_demo(**kwargs))
+
+
+def exact_state(demo: DemoTrial) -> KinematicState:
+    """The demo's exact kinematic state (analytic q, q̇, q̈; exact geometry and loads).
+
+    Running ``core.analysis.run_state`` on it gives the moments the pipeline must recover. Frames
+    of a stance off the plates are invalid, as the pipeline would flag them.
+    """
+    from core.analysis import KinematicState
+
+    poses = demo_poses(demo)
+    n = demo.time_s.size
+    foot_load: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    base_valid: dict[str, np.ndarray] = {}
+    for side in ("left", "right"):
+        o, r = poses[f"{side}_foot"]
+        g = demo.grf[side]
+        arm = np.where(np.isfinite(g["cop"]), g["cop"] - o, 0.0)
+        moment = np.cross(arm, g["force"]) + g["free_moment"]
+        rt = np.swapaxes(r, 1, 2)
+        foot_load[side] = (np.einsum("nij,nj->ni", rt, g["force"]), np.einsum("nij,nj->ni", rt, moment))
+        valid = np.ones(n, bool)
+        for t0, t1, plate in STANCES[side]:
+            if plate is None:
+                valid[(demo.time_s >= t0) & (demo.time_s <= t1)] = False
+        if side in PRIOR_FOOT_OFF:
+            valid[demo.time_s <= PRIOR_FOOT_OFF[side]] = False
+        base_valid[side] = valid
+    lengths = dict(demo.lengths)
+    for side in ("left", "right"):
+        lengths[f"{side}_foot"] = float(np.linalg.norm(TOE_IN_FOOT_M))
+    lengths["pelvis"] = 2 * HIP_HALF_WIDTH_M
+    return KinematicState(
+        time_s=demo.time_s, rate_hz=demo.rate_hz, first_frame=demo.first_frame,
+        mass_kg=float(demo.subject.mass_kg or 0.0), height_m=demo.subject.height_m,
+        q=demo.q, qd=demo.qd, qdd=demo.qdd, offsets=demo.offsets, lengths=lengths,
+        foot_load=foot_load, base_valid=base_valid, events=demo.events,
+        meta={"frames_source": "exact"},
+    )
