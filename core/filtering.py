@@ -48,6 +48,7 @@ from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.linalg import solveh_banded
@@ -147,7 +148,7 @@ def valid_mask(x: ArrayLike, spec: FilterSpec | None = None) -> NDArray[np.bool_
     spec = spec or FilterSpec()
     a = _as_array(x)
     n = a.shape[0]
-    finite = np.isfinite(a.reshape(n, -1))
+    finite = np.isfinite(a.reshape(n, int(np.prod(a.shape[1:], dtype=np.int64))))
     out = np.ones(n, dtype=bool)
     for pattern in _unique_patterns(finite):
         covered = np.zeros(n, dtype=bool)
@@ -220,7 +221,7 @@ def _run(
     _check_rate(rate_hz, spec.cutoff_hz if spec.method != "none" else 0.0)
     shape = a.shape
     n = shape[0]
-    y = a.reshape(n, -1)
+    y = a.reshape(n, int(np.prod(shape[1:], dtype=np.int64)))
     finite = np.isfinite(y)
     out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
     T = 1.0 / float(rate_hz)
@@ -288,7 +289,8 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     h = max((L - 1) / 2.0, 1.0)
     u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
     V = np.stack([np.ones(L), u, u * u], axis=1)
-    coef = np.linalg.lstsq(V[w], y[w], rcond=None)[0]  # (3, k)
+    Vw = V[w]
+    coef = np.linalg.solve(Vw.T @ Vw, Vw.T @ y[w])  # (3, k); u in [-1, 1] keeps this well conditioned
     q = V @ coef
     qd = (coef[1] + 2.0 * coef[2] * u[:, None]) / (h * T)
     qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)
@@ -337,8 +339,21 @@ def _stencils() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
 def _smoothing_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
 ) -> list[FloatArray]:
+    q, c = _fit_spline(y, w, T, fc_over_fs)
     L = y.shape[0]
-    v0, v1, v2, E = _stencils()
+    v0, v1, v2, _ = _stencils()
+    if not derivatives:
+        return [q[0] + _collocation(L, v0) @ c]
+    s = (_collocation(L, np.concatenate([v0, v1 / T, v2 / T**2])) @ c).reshape(3, L, -1)
+    return [q[k] + s[k] for k in range(3)]
+
+
+def _fit_spline(
+    y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, *, detrend: bool = True
+) -> tuple[list[FloatArray], FloatArray]:
+    """Quadratic trend [q, q', q''] and B-spline coefficients c (L + 4, k) on knots arange(-5, L + 5)."""
+    L = y.shape[0]
+    v0, _, _, E = _stencils()
     lam = _lam(fc_over_fs)
     N = L + 4
     wf = w.astype(np.float64)
@@ -349,17 +364,19 @@ def _smoothing_spline(
     for a in range(5):
         for b_ in range(a, 5):
             ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * wf
-    q, r = _detrend(y, w, T)
+    if detrend:
+        q, r = _detrend(y, w, T)
+    else:  # only for tests of the raw solve
+        q, r = [np.zeros_like(y)] * 3, y
     yw = np.where(w[:, None], r, 0.0)
-    rhs = np.zeros((N, y.shape[1]))
-    for a in range(5):
-        rhs[a : a + L] += v0[a] * yw
-    c = solveh_banded(ab, rhs, check_finite=False)
-    stencils = (v0, v1 / T, v2 / T**2) if derivatives else (v0,)
-    out = []
-    for v, qk in zip(stencils, q, strict=False):
-        s = qk + v[0] * c[0:L]
-        for a in range(1, 5):
-            s += v[a] * c[a : a + L]
-        out.append(s)
-    return out
+    c = solveh_banded(ab, _collocation(L, v0).T @ yw, check_finite=False)
+    return q, np.asarray(c, dtype=np.float64)
+
+
+def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:
+    """Rows s(k), k = 0..L-1, from the L + 4 coefficients: 5-tap stencil(s) v (stacked blocks of 5)."""
+    blocks = [
+        sp.diags([np.full(L, vv) for vv in v[i : i + 5]], offsets=range(5), shape=(L, L + 4))
+        for i in range(0, v.size, 5)
+    ]
+    return sp.csr_matrix(sp.vstack(blocks) if len(blocks) > 1 else blocks[0])
