@@ -1,0 +1,212 @@
+"""Segment poses from a trial: the file's own segment points, or markers (Plug-in Gait/CGM1).
+
+Every segment frame: x anterior, y LEFT on both sides, z proximal (up); the foot: x heel->toe,
+y left, z up. Origins: pelvis at the midpoint of the hip joint centres, thigh at the hip centre,
+shank at the knee centre, foot at the ankle centre. Lengths in m. See docs/kinematics.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from core.errors import MissingDataError, MissingMarkersError, ParameterError
+from core.trial import Subject, Trial
+
+SEGMENTS: tuple[str, ...] = (
+    "pelvis", "left_thigh", "left_shank", "left_foot", "right_thigh", "right_shank", "right_foot",
+)
+Source = Literal["auto", "file", "markers"]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """origin: (n, 3) m in the lab; rotation: (n, 3, 3), columns = segment x, y, z axes in the lab."""
+
+    origin: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True)
+class SegmentPoses:
+    """Poses of all segments of one trial.
+
+    joint_centres: "left_hip", "left_knee", "left_ankle", "right_..." -> (n, 3) m.
+    distal_points: segment -> (n, 3) m (thigh: knee centre, shank: ankle centre, foot: toe point).
+    source: "file" | "markers". assumed: name -> value used by default or measured from the markers
+    because the subject data lacked it (SI units, rad). valid: (n,) bool, every pose finite.
+    tibial_torsion_rad: side -> τ, rad: the ankle's proximal frame is the shank frame turned by
+    ``Rot(z, τ)`` (Plug-in Gait's "torsioned tibia", whose y axis passes through the ankle
+    marker); the knee uses the shank frame itself. Used by the clinical ankle angles only.
+    """
+
+    poses: dict[str, Pose]
+    joint_centres: dict[str, np.ndarray]
+    distal_points: dict[str, np.ndarray]
+    source: str
+    assumed: dict[str, float] = field(default_factory=dict)
+    valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    tibial_torsion_rad: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.valid.shape[0])
+
+    def lengths_m(self) -> dict[str, float]:
+        """Median segment lengths, m: thigh hip->knee, shank knee->ankle, foot ankle->toe point."""
+        out = {}
+        for seg, distal in self.distal_points.items():
+            d = np.linalg.norm(distal - self.poses[seg].origin, axis=1)
+            d = d[np.isfinite(d)]
+            if d.size:
+                out[seg] = float(np.median(d))
+        return out
+
+
+def orthonormalise(axes: np.ndarray) -> np.ndarray:
+    """Nearest proper rotation (polar decomposition by SVD) to each (3, 3) of (n, 3, 3) axes.
+
+    Columns are the (approximate) axes. Frames with non-finite input, or whose input is
+    left-handed or degenerate, come back NaN.
+    """
+    a = np.asarray(axes, dtype=float)
+    out = np.full(a.shape, np.nan)
+    ok = np.all(np.isfinite(a), axis=(1, 2))
+    if ok.any():
+        det = np.linalg.det(a[ok])
+        u, _, vt = np.linalg.svd(a[ok])
+        r = u @ vt
+        good = det > 1e-12 * np.max(np.abs(a[ok]), axis=(1, 2)) ** 3
+        r[~good] = np.nan
+        out[ok] = r
+    return out
+
+
+def frame_from_z_y(z: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) right-handed frame with z exactly along ``z`` and y in the (z, y) plane."""
+    ez = _unit(z)
+    ex = _unit(np.cross(y, ez))
+    ey = np.cross(ez, ex)
+    return np.stack([ex, ey, ez], axis=2)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, v / n, np.nan)
+
+
+# --- source 1: the file's own segment points (Plug-in Gait O, A, L, P) -------------------------
+
+_PIG_SEGMENTS: dict[str, str] = {
+    "pelvis": "PEL", "left_thigh": "LFE", "left_shank": "LTI", "left_foot": "LFO",
+    "right_thigh": "RFE", "right_shank": "RTI", "right_foot": "RFO",
+}
+
+
+def file_points_missing(trial: Trial) -> dict[str, list[str]]:
+    """Segment -> PiG segment point labels absent (or never finite) in the trial."""
+    missing: dict[str, list[str]] = {}
+    for seg, code in _PIG_SEGMENTS.items():
+        need = [code + k for k in "OALP"]
+        if seg.endswith("foot"):
+            need.append(code[0] + "TIO")  # the foot origin is the ankle centre
+        gone = [lab for lab in need if lab not in trial.segment_points
+                or not np.isfinite(trial.segment_points[lab]).any()]
+        if gone:
+            missing[seg] = gone
+    return missing
+
+
+def poses_from_file(trial: Trial) -> SegmentPoses:
+    """Segment poses from Plug-in Gait's stored points (PELO/PELA/PELL/PELP, LFEO.., LTIO.., LFOO..).
+
+    PiG axes x = (A-O)/s, y = (L-O)/s, z = (P-O)/s; pelvis, femur and tibia map 1:1 onto ours.
+    PiG's foot has x dorsal, y left, z toe->heel: ours is x = -z_PiG, y = y_PiG, z = x_PiG, and
+    its origin is moved from the toe point FOO to the ankle centre TIO.
+    """
+    missing = file_points_missing(trial)
+    if missing:
+        raise MissingMarkersError(missing)
+    sp = trial.segment_points
+    poses: dict[str, Pose] = {}
+    for seg, code in _PIG_SEGMENTS.items():
+        o = sp[code + "O"]
+        axes = np.stack([sp[code + "A"] - o, sp[code + "L"] - o, sp[code + "P"] - o], axis=2)
+        if seg.endswith("foot"):
+            axes = np.stack([-axes[:, :, 2], axes[:, :, 1], axes[:, :, 0]], axis=2)
+            o = sp[code[0] + "TIO"]
+        poses[seg] = Pose(origin=np.array(o, dtype=float), rotation=orthonormalise(axes))
+    centres = {}
+    distal = {}
+    for side, s in (("left", "L"), ("right", "R")):
+        centres[f"{side}_hip"] = np.array(sp[s + "FEP"], dtype=float)
+        centres[f"{side}_knee"] = np.array(sp[s + "FEO"], dtype=float)
+        centres[f"{side}_ankle"] = np.array(sp[s + "TIO"], dtype=float)
+        distal[f"{side}_thigh"] = centres[f"{side}_knee"]
+        distal[f"{side}_shank"] = centres[f"{side}_ankle"]
+        distal[f"{side}_foot"] = np.array(sp[s + "FOO"], dtype=float)
+    torsion = {}
+    for side, s in (("left", "L"), ("right", "R")):
+        if trial.markers.has(s + "ANK"):
+            torsion[side] = ankle_axis_torsion(poses[f"{side}_shank"], trial.markers.get(s + "ANK"), side)
+    return SegmentPoses(poses, centres, distal, "file", {}, _valid(poses, trial.n_frames), torsion)
+
+
+def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> float:
+    """τ, rad, that turns the shank frame about its z so its y axis points at the ankle marker.
+
+    ankle_marker: (n, 3) m. Left: the marker is on +y (lateral), right: on -y. Median over
+    frames; 0 if the marker is never seen.
+    """
+    local = np.einsum("nji,nj->ni", shank.rotation, ankle_marker - shank.origin)
+    a, b = local[:, 0], local[:, 1]
+    tau = np.arctan2(-a, b) if side == "left" else np.arctan2(a, -b)
+    tau = tau[np.isfinite(tau)]
+    return float(np.median(tau)) if tau.size else 0.0
+
+
+def _valid(poses: Mapping[str, Pose], n: int) -> np.ndarray:
+    ok = np.ones(n, dtype=bool)
+    for p in poses.values():
+        ok &= np.all(np.isfinite(p.origin), axis=1) & np.all(np.isfinite(p.rotation), axis=(1, 2))
+    return ok
+
+
+# --- entry point --------------------------------------------------------------------------------
+
+
+def segment_poses(
+    trial: Trial,
+    *,
+    source: Source = "auto",
+    label_map: Mapping[str, str] | None = None,
+    static: Trial | None = None,
+    subject: Subject | None = None,
+) -> SegmentPoses:
+    """Segment poses of every segment in SEGMENTS.
+
+    source: "file" (the file's PiG segment points), "markers" (PiG/CGM1 lower body from the
+    markers, see core.markersets), or "auto" (file if all its segment points are present, else
+    markers). label_map: lab label -> CGM label (e.g. {"L_IAS": "LASI"}). static: a static
+    trial of the same subject for the foot offsets. subject: anthropometrics overriding
+    ``trial.subject`` field by field (fields left None fall back to the trial's).
+    """
+    if source not in ("auto", "file", "markers"):
+        raise ParameterError("source", f"must be 'auto', 'file' or 'markers', not {source!r}")
+    if source == "file" or (source == "auto" and not file_points_missing(trial)):
+        if source == "file" and file_points_missing(trial):
+                raise MissingMarkersError(file_points_missing(trial))
+        return poses_from_file(trial)
+    from core.markersets import poses_from_markers
+
+    return poses_from_markers(trial, label_map=label_map, static=static, subject=subject)
+
+
+__all__ = [
+    "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "frame_from_z_y", "orthonormalise",
+    "poses_from_file", "segment_poses",
+]

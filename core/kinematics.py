@@ -1,0 +1,158 @@
+"""Joint angles from segment poses: the paper's eq. 1-3, chain signs and clinical signs.
+
+Chain signs (what the dynamics uses): for joint I -> J (proximal I, distal J),
+``R_IJ = R_GI^T R_GJ`` (eq. 1) and ``R_IJ = Rot(y, θ1) Rot(x, θ2) Rot(z, θ3)`` (eq. 2), with
+``θ1 = atan2(r13, r33)``, ``θ2 = atan2(-r23, sqrt(r21² + r22²))``, ``θ3 = atan2(r21, r22)`` (eq. 3).
+Every segment frame has x anterior, y left (both sides), z proximal/up (see core.frames), so
+the same decomposition serves both legs; clinical signs mirror left and right (docs/kinematics.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from core.errors import MissingDataError
+
+JOINTS: tuple[tuple[str, str, str], ...] = (
+    ("left_hip", "pelvis", "left_thigh"),
+    ("left_knee", "left_thigh", "left_shank"),
+    ("left_ankle", "left_shank", "left_foot"),
+    ("right_hip", "pelvis", "right_thigh"),
+    ("right_knee", "right_thigh", "right_shank"),
+    ("right_ankle", "right_shank", "right_foot"),
+)
+"""(joint, proximal segment, distal segment), in chain order per side."""
+
+# Clinical sign of (θ1, θ2, θ3) per joint: [flexion, adduction, internal rotation].
+# Flexion: hip = -θ1, knee = +θ1, ankle dorsiflexion = -θ1 (y left: +θ1 tips the distal x down).
+# Adduction and internal rotation: +θ2, +θ3 on the right, mirrored (-) on the left.
+CLINICAL_SIGNS: dict[str, tuple[float, float, float]] = {
+    "left_hip": (-1.0, -1.0, -1.0),
+    "right_hip": (-1.0, 1.0, 1.0),
+    "left_knee": (1.0, -1.0, -1.0),
+    "right_knee": (1.0, 1.0, 1.0),
+    "left_ankle": (-1.0, -1.0, -1.0),
+    "right_ankle": (-1.0, 1.0, 1.0),
+}
+
+CHAIN_ORDER: tuple[str, ...] = (
+    "upper_body", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle",
+)
+"""Order of the rotational triples in :func:`chain_coordinates` (after the 3 translations)."""
+
+
+def rot_yxz(angles: np.ndarray) -> np.ndarray:
+    """Eq. 2: ``Rot(y, θ1) Rot(x, θ2) Rot(z, θ3)``.
+
+    angles: (n, 3) rad [θ1, θ2, θ3] (or (3,)). Returns (n, 3, 3) (or (3, 3)).
+    """
+    a = np.asarray(angles, dtype=float)
+    single = a.ndim == 1
+    a = np.atleast_2d(a)
+    c1, c2, c3 = np.cos(a).T
+    s1, s2, s3 = np.sin(a).T
+    r = np.empty((a.shape[0], 3, 3))
+    r[:, 0, 0] = c1 * c3 + s1 * s2 * s3
+    r[:, 0, 1] = -c1 * s3 + s1 * s2 * c3
+    r[:, 0, 2] = s1 * c2
+    r[:, 1, 0] = c2 * s3
+    r[:, 1, 1] = c2 * c3
+    r[:, 1, 2] = -s2
+    r[:, 2, 0] = -s1 * c3 + c1 * s2 * s3
+    r[:, 2, 1] = s1 * s3 + c1 * s2 * c3
+    r[:, 2, 2] = c1 * c2
+    return r[0] if single else r
+
+
+def cardan_yxz(rotation: np.ndarray) -> np.ndarray:
+    """Eq. 3: the Y-X-Z Cardan angles of rotation matrices.
+
+    rotation: (n, 3, 3) (or (3, 3)). Returns (n, 3) rad [θ1, θ2, θ3] (or (3,)), each in (-π, π];
+    θ2 in [-π/2, π/2]. NaN in, NaN out.
+    """
+    r = np.asarray(rotation, dtype=float)
+    t1 = np.arctan2(r[..., 0, 2], r[..., 2, 2])
+    t2 = np.arctan2(-r[..., 1, 2], np.hypot(r[..., 1, 0], r[..., 1, 1]))
+    t3 = np.arctan2(r[..., 1, 0], r[..., 1, 1])
+    return np.stack([t1, t2, t3], axis=-1)
+
+
+def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray) -> np.ndarray:
+    """Eq. 1: ``R_IJ = R_GI^T R_GJ``; both (n, 3, 3) segment-in-lab rotations -> (n, 3, 3)."""
+    return np.einsum("nki,nkj->nij", r_gi, r_gj)
+
+
+def unwrap_nan(angles: np.ndarray) -> np.ndarray:
+    """Unwrap (n, k) rad along frames, skipping NaN frames (continuity across gaps)."""
+    a = np.array(angles, dtype=float, copy=True)
+    for k in range(a.shape[1]):
+        ok = np.isfinite(a[:, k])
+        if ok.any():
+            a[ok, k] = np.unwrap(a[ok, k])
+    return a
+
+
+def _rotation_of(poses: object, name: str) -> np.ndarray:
+    table = getattr(poses, "poses", poses)
+    if not isinstance(table, Mapping) or name not in table:
+        raise MissingDataError(f"segment pose '{name}' is not available")
+    return np.asarray(table[name].rotation, dtype=float)
+
+
+def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np.ndarray]:
+    """Chain-sign joint angles: joint -> (n, 3) rad [θ1, θ2, θ3], unwrapped.
+
+    poses: a core.frames.SegmentPoses (or a mapping segment -> Pose). Joints: ``upper_body``
+    (pelvis in the lab), then ``left_hip``..``right_ankle`` for the segments present.
+    tibial_torsion: measure the ankle from the shank frame turned by ``Rot(z, τ)``
+    (``poses.tibial_torsion_rad``, Plug-in Gait's torsioned tibia) instead of the shank frame
+    itself. Off for the dynamics (the chain's ankle joint sits in the shank frame), on for the
+    clinical report.
+    """
+    out = {"upper_body": unwrap_nan(cardan_yxz(_rotation_of(poses, "pelvis")))}
+    table = getattr(poses, "poses", poses)
+    torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
+    for joint, prox, dist in JOINTS:
+        if prox in table and dist in table:  # type: ignore[operator]
+            r_prox = _rotation_of(poses, prox)
+            side = joint.split("_")[0]
+            if joint.endswith("ankle") and torsion.get(side):
+                r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
+            rel = relative_rotation(r_prox, _rotation_of(poses, dist))
+            out[joint] = unwrap_nan(cardan_yxz(rel))
+    return out
+
+
+def clinical_angles(chain_angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Clinical joint angles, deg: joint -> (n, 3) [flexion, adduction, internal rotation].
+
+    Ankle: [dorsiflexion, inversion (adduction of the foot), internal rotation]. Left and right
+    are mirrored so that the same clinical motion has the same sign on both sides. The
+    ``upper_body`` entry (pelvis in the lab, no clinical meaning here) is not returned.
+    """
+    out = {}
+    for joint, signs in CLINICAL_SIGNS.items():
+        if joint in chain_angles:
+            out[joint] = np.degrees(np.asarray(chain_angles[joint]) * np.asarray(signs))
+    return out
+
+
+def chain_coordinates(poses: object) -> np.ndarray:
+    """Generalised coordinates of the full chain: (n, 24), m for 0..2 and rad for 3..23.
+
+    Order (the paper's J1..J15, extended to both legs): pelvis origin in the lab as prismatic
+    [Ty, Tx, Tz] (m), pelvis orientation [Ry, Rx, Rz] = θ1..θ3 of the pelvis in the lab, then the
+    [y, x, z] triples of left hip, left knee, left ankle, right hip, right knee, right ankle.
+    """
+    table = getattr(poses, "poses", poses)
+    if not isinstance(table, Mapping) or "pelvis" not in table:
+        raise MissingDataError("segment pose 'pelvis' is not available")
+    angles = joint_angles(poses)
+    missing = [j for j in CHAIN_ORDER if j not in angles]
+    if missing:
+        raise MissingDataError("chain coordinates need poses for joints: " + ", ".join(missing))
+    origin = np.asarray(table["pelvis"].origin, dtype=float)
+    parts = [origin[:, [1, 0, 2]]] + [angles[j] for j in CHAIN_ORDER]
+    return np.concatenate(parts, axis=1)
