@@ -1,0 +1,231 @@
+"""Structural pre-check of C3D bytes, run before ezc3d sees untrusted input.
+
+ezc3d trusts the counts a file declares; a few flipped bytes can make it allocate gigabytes or
+loop for tens of seconds. This module reads the 512-byte header and walks the parameter section
+(group/parameter records and their dimensions) only far enough to check that every declared
+count fits inside the bytes actually present. It is not a reader: data stay ezc3d's job.
+
+Layout (C3D user guide): header block 1 holds 16-bit words (1-based): w1 = parameter block
+(low byte) and key 0x50 (high byte), w2 points, w3 analog values per frame, w4/w5 first/last
+frame, w7-8 scale (float), w9 data start block, w10 analog samples per frame, w11-12 rate.
+The parameter section starts with 4 bytes (reserved, reserved, number of blocks, processor:
+84 Intel, 85 DEC, 86 MIPS big-endian), then records: name length (signed byte), id (signed
+byte: < 0 group, > 0 parameter), name, int16 offset to the next record (0 = last), then for a
+parameter: type (-1 char, 1 byte, 2 int16, 4 float), number of dimensions, dimensions (bytes),
+data, description length, description.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+
+from core.errors import C3DError
+
+BLOCK = 512
+MAX_PARAMETER_BLOCKS = 255
+MAX_ANALOG_PER_FRAME = 65535
+_PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
+
+
+@dataclass
+class _Params:
+    values: dict[tuple[str, str], tuple[int, tuple[int, ...], bytes]] = field(default_factory=dict)
+
+
+def _float(raw: bytes, processor: str) -> float:
+    if processor == "mips":
+        return float(struct.unpack(">f", raw)[0])
+    if processor == "dec":
+        # VAX F-float: swap the 16-bit words, then IEEE with the exponent bias off by 2.
+        swapped = raw[2:4] + raw[0:2]
+        return float(struct.unpack("<f", swapped)[0]) / 4.0
+    return float(struct.unpack("<f", raw)[0])
+
+
+def _int_param(params: _Params, group: str, name: str, endian: str) -> list[int] | None:
+    entry = params.values.get((group, name))
+    if entry is None:
+        return None
+    dtype, dims, data = entry
+    if dtype == 2:
+        n = len(data) // 2
+        return list(struct.unpack(f"{endian}{n}h", data[: 2 * n]))
+    if dtype == 1:
+        return list(data)
+    return None
+
+
+def _float_param(params: _Params, group: str, name: str, processor: str) -> list[float] | None:
+    entry = params.values.get((group, name))
+    if entry is None or entry[0] != 4:
+        return None
+    data = entry[2]
+    return [_float(data[i : i + 4], processor) for i in range(0, len(data) - 3, 4)]
+
+
+def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
+    """Walk the group/parameter records in data[start:end]; raise C3DError on any overrun."""
+    groups: dict[int, str] = {}
+    pending: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
+    pos = start + 4
+    visited = 0
+    while True:
+        if pos + 2 > end:
+            raise C3DError("C3D parameter section is truncated (a record runs past its end)")
+        name_len = struct.unpack("b", data[pos : pos + 1])[0]
+        ident = struct.unpack("b", data[pos + 1 : pos + 2])[0]
+        if name_len == 0:
+            break  # some writers end the section with a zero-length record
+        name_len = abs(name_len)
+        name_end = pos + 2 + name_len
+        if name_end + 2 > end:
+            raise C3DError("C3D parameter section is truncated (a record name runs past its end)")
+        name = data[pos + 2 : name_end].decode("latin-1").strip().upper()
+        offset = struct.unpack(f"{endian}h", data[name_end : name_end + 2])[0]
+        body = name_end + 2
+        if ident < 0:
+            groups[-ident] = name
+        elif ident > 0:
+            if body + 2 > end:
+                raise C3DError(f"C3D parameter {name!r} is truncated")
+            dtype = struct.unpack("b", data[body : body + 1])[0]
+            if dtype not in (-1, 1, 2, 4):
+                raise C3DError(f"C3D parameter {name!r} has an invalid data type {dtype}")
+            ndims = data[body + 1]
+            dims_end = body + 2 + ndims
+            if dims_end > end:
+                raise C3DError(f"C3D parameter {name!r} has dimensions past the parameter section")
+            dims = tuple(data[body + 2 : dims_end])
+            count = abs(dtype)
+            for d in dims:
+                count *= d
+            if dims_end + count + 1 > end:
+                raise C3DError(
+                    f"C3D parameter {name!r} declares {count} bytes of data, more than the parameter "
+                    "section holds"
+                )
+            desc_len = data[dims_end + count]
+            if dims_end + count + 1 + desc_len > end:
+                raise C3DError(f"C3D parameter {name!r} has a description past the parameter section")
+            pending.append((ident, name, dtype, dims, data[dims_end : dims_end + count]))
+        visited += 1
+        if visited > 100_000:
+            raise C3DError("C3D parameter section has too many records")
+        if offset == 0:
+            break
+        if offset < 0:
+            # Offsets are unsigned 16-bit in some writers; treat as such, but they must move forward.
+            offset += 65536
+        nxt = name_end + offset
+        if nxt <= pos:
+            raise C3DError("C3D parameter records loop back on themselves")
+        if nxt >= end:
+            break  # the last record's offset may point just past the section
+        pos = nxt
+    params = _Params()
+    for ident, name, dtype, dims, raw in pending:
+        params.values[(groups.get(ident, f"#{ident}"), name)] = (dtype, dims, raw)
+    return params
+
+
+def check_c3d_bytes(data: bytes) -> None:
+    """Raise ``C3DError`` unless the header and parameter counts fit inside ``data``.
+
+    See :func:`declared_counts` for what is checked.
+    """
+    declared_counts(data)
+
+
+@dataclass(frozen=True)
+class Declared:
+    """Counts a C3D declares (the larger of header and parameters where both give one)."""
+
+    points: int
+    frames: int
+    analog_values_per_frame: int
+
+
+def declared_counts(data: bytes) -> Declared:
+    """Check the header and parameter counts against ``len(data)`` and return them.
+
+    Checks: the C3D key byte, the parameter block pointer and block count, the processor type,
+    every parameter record and its declared data size, and that points x frames and analog
+    samples (from the header and from POINT/ANALOG parameters, whichever is larger) fit between
+    the data start block and the end of the bytes.
+    """
+    n = len(data)
+    if n < 2 * BLOCK:
+        raise C3DError(f"not a C3D file: {n} bytes is shorter than a header and a parameter block")
+    param_block = data[0]
+    if data[1] != 0x50:
+        raise C3DError("not a C3D file: the header's key byte is not 0x50")
+    if param_block < 2:
+        raise C3DError(f"C3D header points to parameter block {param_block} (must be >= 2)")
+    pstart = (param_block - 1) * BLOCK
+    if pstart + 4 > n:
+        raise C3DError("C3D file is truncated before its parameter section")
+    processor_code = data[pstart + 3]
+    processor = _PROCESSORS.get(processor_code)
+    if processor is None:
+        raise C3DError(f"C3D parameter section has an unknown processor type {processor_code}")
+    endian = ">" if processor == "mips" else "<"
+    nblocks = data[pstart + 2]
+    if nblocks == 0:
+        raise C3DError("C3D parameter section declares zero blocks")
+    pend = pstart + nblocks * BLOCK
+    if pend > n:
+        raise C3DError(
+            f"C3D file is truncated: the parameter section declares {nblocks} blocks "
+            f"({pend} bytes) but the file has {n}"
+        )
+
+    words = struct.unpack(f"{endian}12H", data[2:26])
+    n_points_h, analog_per_frame_h, first_h, last_h = words[0], words[1], words[2], words[3]
+    data_block_h = words[7]
+    spf_h = words[8]
+    scale_h = _float(data[12:16], processor)
+
+    params = _walk_parameters(data, pstart, pend, endian)
+    p_used = _int_param(params, "POINT", "USED", endian)
+    a_used = _int_param(params, "ANALOG", "USED", endian)
+    p_frames = _int_param(params, "POINT", "FRAMES", endian)
+    p_data_start = _int_param(params, "POINT", "DATA_START", endian)
+    long_frames = _float_param(params, "POINT", "LONG_FRAMES", processor)
+    p_scale = _float_param(params, "POINT", "SCALE", processor)
+
+    def u16(values: list[int] | None) -> int:
+        return values[0] & 0xFFFF if values else 0
+
+    n_points = max(n_points_h, u16(p_used))
+    header_frames = last_h - first_h + 1 if last_h >= first_h else 0
+    frames = max(header_frames, u16(p_frames))
+    if long_frames and long_frames[0] == long_frames[0] and 0 < long_frames[0] < 2**31:
+        frames = max(frames, int(long_frames[0]))
+    n_analog = u16(a_used)
+    if analog_per_frame_h > MAX_ANALOG_PER_FRAME:
+        raise C3DError(f"C3D header declares {analog_per_frame_h} analog values per frame")
+    spf = spf_h
+    if n_analog and analog_per_frame_h and analog_per_frame_h % n_analog == 0:
+        spf = max(spf, analog_per_frame_h // n_analog)
+    analog_values = max(analog_per_frame_h, n_analog * spf)
+
+    data_block = max(data_block_h, u16(p_data_start))
+    if data_block == 0:
+        raise C3DError("C3D header declares no data start block")
+    if data_block_h and data_block_h <= param_block:
+        raise C3DError(f"C3D data start block {data_block_h} lies inside the header/parameters")
+    dstart = (data_block - 1) * BLOCK
+    if dstart > n:
+        raise C3DError(f"C3D file is truncated: data should start at byte {dstart}, file has {n}")
+
+    scale = p_scale[0] if p_scale else scale_h
+    word = 4 if scale < 0 else 2
+    frame_bytes = (4 * n_points + analog_values) * word
+    needed = dstart + frames * frame_bytes
+    if needed > n:
+        raise C3DError(
+            f"C3D file is truncated or its counts are corrupt: {frames} frames of {n_points} points and "
+            f"{analog_values} analog values need {needed} bytes, the file has {n}"
+        )
+    return Declared(points=n_points, frames=frames, analog_values_per_frame=analog_values)
