@@ -172,7 +172,8 @@ def segment_parameters(
     as 0.288/0.245 of its length). distal_m: segment -> (3,) m, the distal end in the segment
     frame; the COM lies on the line origin -> distal end (default: -z for thigh/shank, +x for
     the foot). params: the P.json dict (table, inertia, segments, added_masses; see
-    docs/kinematics.md); its ``table`` wins over the keyword.
+    docs/kinematics.md); its ``table`` wins over the keyword. The table / ``mass_kg`` masses must
+    not sum above the body mass; ``mass_scale`` (a what-if) is applied after that check.
     """
     mass_total = _num(body_mass_kg, "body_mass_kg", positive=True)
     if mass_total > MAX_BODY_MASS_KG:
@@ -226,6 +227,7 @@ def segment_parameters(
     directions["upper_body"] = np.array([0.0, 0.0, 1.0])
 
     out: dict[str, SegmentInertia] = {}
+    base_mass: dict[str, float] = {}
     leg_fraction = 2.0 * sum(r.mass for r in rows.values())
     for seg in SEGMENTS:
         ov = overrides.get(seg, {})
@@ -238,6 +240,7 @@ def segment_parameters(
         if "length_scale" in ov:
             length *= _num(ov["length_scale"], f + ".length_scale", positive=True)
         mass = _num(ov["mass_kg"], f + ".mass_kg", nonneg=True) if "mass_kg" in ov else row.mass * mass_total
+        base_mass[seg] = mass
         if "mass_scale" in ov:
             mass *= _num(ov["mass_scale"], f + ".mass_scale", nonneg=True)
         if "com_m" in ov:
@@ -258,7 +261,9 @@ def segment_parameters(
             inertia = np.diag(mass * (radii * length) ** 2)
         out[seg] = SegmentInertia(mass, np.asarray(com, dtype=float), inertia, length)
 
-    total = sum(s.mass_kg for s in out.values())
+    # mass_scale is a what-if (the paper's x0/x1/x2 study) and may exceed the body mass; the
+    # masses themselves (table or mass_kg) may not.
+    total = sum(base_mass.values())
     if total > mass_total * (1.0 + 1e-9):
         raise ParameterError("segments", f"segment masses sum to {total:.2f} kg, above the body mass "
                              f"{mass_total:.2f} kg")
