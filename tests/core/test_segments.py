@@ -41,7 +41,8 @@ def test_de_leva_values():
 def test_parallel_axis_by_hand():
     i = parallel_axis(2.0, np.array([0.0, 0.0, 0.3]))
     assert np.allclose(i, np.diag([2 * 0.09, 2 * 0.09, 0.0]))
-    m, c, inertia = combine([(1.0, np.zeros(3), np.eye(3) * 0.01), (3.0, np.array([0.4, 0, 0]), np.zeros((3, 3)))])
+    parts = [(1.0, np.zeros(3), np.eye(3) * 0.01), (3.0, np.array([0.4, 0, 0]), np.zeros((3, 3)))]
+    m, c, inertia = combine(parts)
     assert m == 4.0 and np.allclose(c, [0.3, 0, 0])
     # about x: only own inertia; about y and z: 0.01 + 1*0.3² + 3*0.1²
     assert np.allclose(np.diag(inertia), [0.01, 0.01 + 0.09 + 0.03, 0.01 + 0.09 + 0.03])
@@ -65,8 +66,10 @@ def test_added_mass_on_left_shank_by_hand():
     assert p["right_shank"].mass_kg == pytest.approx(base.mass_kg)
     own = segment_parameters(50.7, LENGTHS, params={"added_masses": [
         {"segment": "left_shank", "mass_kg": 4.0, "inertia_kgm2": np.diag([0.01, 0.02, 0.03]).tolist()}]})
-    nop = segment_parameters(50.7, LENGTHS, params={"added_masses": [{"segment": "left_shank", "mass_kg": 4.0}]})
-    assert np.allclose(own["left_shank"].inertia_kgm2 - nop["left_shank"].inertia_kgm2, np.diag([0.01, 0.02, 0.03]))
+    plain = {"added_masses": [{"segment": "left_shank", "mass_kg": 4}]}
+    nop = segment_parameters(50.7, LENGTHS, params=plain)
+    diff = own["left_shank"].inertia_kgm2 - nop["left_shank"].inertia_kgm2
+    assert np.allclose(diff, np.diag([0.01, 0.02, 0.03]))
 
 
 def test_overrides():
