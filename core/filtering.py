@@ -51,7 +51,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
-from scipy.linalg import solveh_banded
+from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.signal import butter, sosfiltfilt
 
 from core.errors import ParameterError
@@ -62,6 +62,9 @@ ArrayLike = Any  # numpy array-like: lists and arrays both accepted
 
 _METHODS = ("spline", "butterworth", "none")
 _M = 3  # half-order: quintic spline (degree 2m-1), penalty on the m-th derivative
+# quadratic uniform B-spline Gram over one knot interval (exact rationals)
+_E2 = np.array([[6, 13, 1], [13, 54, 13], [1, 13, 6]], dtype=np.float64) / 120
+_REFINE_LAM = 1e4  # lam = p/T^5 above which the solve is refined (cutoff below ~3.4 % of the rate)
 _MIN_VALID = _M  # fewest valid samples a segment needs (the penalty's null space has dimension m)
 
 
@@ -369,8 +372,40 @@ def _fit_spline(
     else:  # only for tests of the raw solve
         q, r = [np.zeros_like(y)] * 3, y
     yw = np.where(w[:, None], r, 0.0)
-    c = solveh_banded(ab, _collocation(L, v0).T @ yw, check_finite=False)
-    return q, np.asarray(c, dtype=np.float64)
+    B = _collocation(L, v0)
+    rhs = B.T @ yw
+    factor = (cholesky_banded(ab, check_finite=False), False)
+    c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
+    if lam > _REFINE_LAM:
+        # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
+        # costs ~lam*eps relative. Refine with residuals whose penalty part is formed from exact third
+        # differences in extended precision (see _penalty_product).
+        for _ in range(2):
+            res = rhs - B.T @ (wf[:, None] * (B @ c)) - lam * _penalty_product(c)
+            c = c + cho_solve_banded(factor, res, check_finite=False)
+    return q, c
+
+
+def _penalty_product(c: FloatArray) -> FloatArray:
+    """G @ c, G = D3^T M2 D3 (D3: third differences, M2: quadratic B-spline Gram).
+
+    Only the third differences cancel catastrophically for smooth c; they are formed in extended
+    precision, the rest (well-conditioned) in double.
+    """
+    cl = c.astype(np.longdouble)
+    z = np.asarray(cl[3:] - 3 * cl[2:-1] + 3 * cl[1:-2] - cl[:-3], dtype=np.float64)  # (L + 1, k)
+    nz = z.shape[0]
+    n_int = nz - 2  # knot intervals [k, k+1], k = 0..L-2
+    m = np.zeros_like(z)
+    for j in range(3):
+        for i in range(3):
+            m[j : j + n_int] += _E2[j, i] * z[i : i + n_int]
+    out = np.zeros_like(c)
+    out[:nz] -= m
+    out[1 : nz + 1] += 3 * m
+    out[2 : nz + 2] -= 3 * m
+    out[3 : nz + 3] += m
+    return out
 
 
 def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:

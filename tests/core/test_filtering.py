@@ -1,6 +1,7 @@
 """Tests for core.filtering: transfer functions, null space, derivatives, gaps, shapes, errors."""
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ from scipy.interpolate import BSpline
 from core.errors import ParameterError
 from core.filtering import (
     FilterSpec,
+    Method,
     _fit_spline,
     lowpass,
     smooth_derivatives,
@@ -16,7 +18,7 @@ from core.filtering import (
     valid_mask,
 )
 
-METHODS = ("spline", "butterworth", "none")
+METHODS: tuple[Method, ...] = ("spline", "butterworth", "none")
 
 
 def _amplitude(t: np.ndarray, y: np.ndarray, f: float) -> float:
@@ -35,7 +37,7 @@ def _interior(n: int, frac: float = 0.2) -> slice:
 
 @pytest.mark.parametrize("method", ["spline", "butterworth"])
 @pytest.mark.parametrize(("fs", "fc"), [(100.0, 6.0), (200.0, 6.0), (250.0, 20.0), (1000.0, 6.0)])
-def test_sine_at_cutoff_is_halved(method: str, fs: float, fc: float) -> None:
+def test_sine_at_cutoff_is_halved(method: Method, fs: float, fc: float) -> None:
     n = int(30 * fs)
     t = np.arange(n) / fs
     x = np.sin(2 * np.pi * fc * t + 0.3)
@@ -142,7 +144,7 @@ def test_natural_smoothing_spline_optimality() -> None:
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_derivatives_of_slow_sine(method: str) -> None:
+def test_derivatives_of_slow_sine(method: Method) -> None:
     fs, f = 100.0, 0.8
     n = 1000
     t = np.arange(n) / fs
@@ -156,7 +158,7 @@ def test_derivatives_of_slow_sine(method: str) -> None:
 
 
 @pytest.mark.parametrize("method", ["spline", "butterworth"])
-def test_low_passes_high_removed(method: str) -> None:
+def test_low_passes_high_removed(method: Method) -> None:
     fs = 100.0
     n = 2000
     t = np.arange(n) / fs
@@ -187,7 +189,7 @@ def test_none_derivatives_exact_for_quartic_interior() -> None:
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_short_gap_bridged_long_gap_nan(method: str) -> None:
+def test_short_gap_bridged_long_gap_nan(method: Method) -> None:
     fs = 100.0
     n = 800
     t = np.arange(n) / fs
@@ -210,7 +212,7 @@ def test_short_gap_bridged_long_gap_nan(method: str) -> None:
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_no_influence_across_long_gap(method: str) -> None:
+def test_no_influence_across_long_gap(method: Method) -> None:
     fs = 100.0
     rng = np.random.default_rng(7)
     x = np.cumsum(rng.normal(size=600)) * 1e-3
@@ -237,7 +239,7 @@ def test_max_gap_frames_zero_and_tiny_segments() -> None:
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_multicolumn_equals_per_column(method: str) -> None:
+def test_multicolumn_equals_per_column(method: Method) -> None:
     fs = 120.0
     rng = np.random.default_rng(5)
     x = np.cumsum(rng.normal(size=(400, 4, 3)), axis=0) * 1e-3
@@ -267,7 +269,7 @@ def test_six_column_signal_and_speed() -> None:
     assert best < 0.25, best  # target "well under 100 ms" measured in docs/performance.md; CI headroom
 
 
-def _timed(f) -> float:  # type: ignore[no-untyped-def]
+def _timed(f: Callable[[], object]) -> float:
     t0 = time.perf_counter()
     f()
     return time.perf_counter() - t0
@@ -299,7 +301,7 @@ def test_bad_spec_raises(kwargs: dict, field: str) -> None:
 
 
 @pytest.mark.parametrize("method", ["spline", "butterworth"])
-def test_cutoff_at_or_above_nyquist_raises(method: str) -> None:
+def test_cutoff_at_or_above_nyquist_raises(method: Method) -> None:
     x = np.zeros(100)
     for fs in (12.0, 10.0):
         with pytest.raises(ParameterError) as e:
@@ -328,3 +330,21 @@ def test_as_dict_provenance() -> None:
     assert d["method"] == "butterworth" and d["cutoff_hz"] == 10.0 and d["butterworth_order"] == 2
     assert d["max_gap_frames"] == 10 and d["cutoff_point"] == "H=0.5 (-6 dB)"
     assert FilterSpec().as_dict()["method"] == "spline"
+
+
+@pytest.mark.parametrize("fs", [1000.0, 2000.0])
+def test_spline_accurate_at_high_rate(fs: float) -> None:
+    """At analog rates lam = p/T^5 ~ 1e8-1e10; the refined solve still gives the exact sampled response."""
+    fc, f = 6.0, 3.0
+    n = int(10 * fs)
+    t = np.arange(n) / fs
+    xs, d, _ = smooth_derivatives(0.4 + np.sin(2 * np.pi * f * t), fs, FilterSpec(cutoff_hz=fc))
+    th, thc = 2 * np.pi * f / fs, 2 * np.pi * fc / fs
+
+    def ratio(a: float) -> float:  # (2 sin(a/2))^6 / B5(a)
+        return (2 * np.sin(a / 2)) ** 6 / ((66 + 52 * np.cos(a) + 2 * np.cos(2 * a)) / 120)
+
+    h = 1 / (1 + ratio(th) / ratio(thc))
+    mid = _interior(n)
+    assert _amplitude(t[mid], xs[mid] - 0.4, f) == pytest.approx(h, rel=1e-9)
+    assert _amplitude(t[mid], d[mid], f) == pytest.approx(h * 2 * np.pi * f, rel=1e-6)
