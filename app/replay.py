@@ -14,12 +14,13 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from core.errors import ParameterError
 
-MARKER_COLOR = (230, 230, 230)
+MARKER_COLOR = (40, 40, 40)
 SIDE_COLOR = {"left": (214, 39, 40), "right": (31, 119, 180)}  # red, blue as in the plots
 GRF_M_PER_N = 1.0 / 1000.0  # arrow length: 1 m per 1000 N
 DEFAULT_MAX_RATE_HZ = 50.0
@@ -42,6 +43,16 @@ def _check(name: str, arr: np.ndarray, shape: tuple[int | None, ...]) -> np.ndar
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise ParameterError(name, f"{name} must have shape {want}, got {a.shape}")
     return a
+
+
+def _extent(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre `(3,)` m and size `(3,)` m of the markers' bounding box (origin and 0 if none)."""
+    pts = markers.reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not len(pts):
+        return np.zeros(3), np.zeros(3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, hi - lo
 
 
 def make_recording(
@@ -111,7 +122,22 @@ def make_recording(
             scene = server.scene
             serializer = server.get_scene_serializer()
             scene.set_up_direction("+z")
-            scene.add_grid("/ground", width=6.0, height=3.0, cell_size=0.5, position=(0.0, 0.0, 0.0))
+            centre, extent = _extent(m)
+            scene.add_grid(
+                "/ground",
+                width=max(3.0, extent[0] + 1.0),
+                height=max(2.0, extent[1] + 1.0),
+                cell_size=0.5,
+                position=(float(centre[0]), float(centre[1]), 0.0),
+            )
+            # A view from the subject's right and a little ahead, looking at the walkway centre.
+            server.initial_camera.look_at = (float(centre[0]), float(centre[1]), 0.8)
+            distance = max(3.0, 1.2 * float(extent[0]))
+            server.initial_camera.position = (
+                float(centre[0]) + 0.35 * distance,
+                float(centre[1]) - distance,
+                1.6,
+            )
             cloud = scene.add_point_cloud(
                 "/markers",
                 points=np.zeros((0, 3), np.float32),
@@ -170,3 +196,37 @@ def decode_recording(data: bytes) -> dict:
     inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=inner_size)
     n = int.from_bytes(inner[:8], "little")
     return msgspec.msgpack.decode(inner[8 : 8 + n])
+
+
+def recording_for_trial(
+    trial: Any,
+    ground_reaction: Mapping[str, Mapping[str, Any]],
+    *,
+    frames: str = "auto",
+    label_map: Mapping[str, str] | None = None,
+    static: Any = None,
+    subject: Any = None,
+) -> bytes:
+    """Glue for the analysis job: a `core.trial.Trial` and the result's ground reaction
+    (`Result.ground_reaction` or the result JSON's `ground_reaction`: side -> {"force_n" (n,3) N,
+    "cop_m" (n,3) m}) -> `make_recording` bytes. Segment poses are recomputed with
+    `core.frames.segment_poses` (same frames source, label map, static trial and subject as the
+    analysis); a trial whose poses cannot be built is recorded with markers and forces only."""
+    from core.errors import CoreError
+    from core.frames import segment_poses
+
+    try:
+        lm = dict(label_map) if label_map else None
+        sp = segment_poses(trial, source=frames, label_map=lm, static=static, subject=subject)  # type: ignore[arg-type]
+        poses = {name: (p.origin, p.rotation) for name, p in sp.poses.items()}
+    except CoreError:
+        poses = {}
+    n = trial.markers.positions.shape[0]
+    grf: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for side, g in ground_reaction.items():
+        force = np.array([[np.nan] * 3 if v is None else v for v in g.get("force_n", [])], dtype=float)
+        cop = np.array([[np.nan] * 3 if v is None else v for v in g.get("cop_m", [])], dtype=float)
+        if force.shape == (n, 3) and cop.shape == (n, 3):
+            grf[side] = (force, cop)
+    m = trial.markers
+    return make_recording(m.positions, list(m.labels), poses, grf, float(trial.rate_hz))
