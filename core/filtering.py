@@ -19,8 +19,8 @@ Three methods, chosen by :class:`FilterSpec`:
     H(theta) = 1 / (1 + lam * (2 sin(theta/2))^6 / B5(theta)), theta = omega*T, lam = p / T^5,
     B5 the sampled quintic B-spline symbol. p is chosen from this exact form so that H = 0.5
     exactly at the cutoff for any rate; it equals Woltring's p = 1 / (T (2 pi f_c)^6) to a
-    relative 3e-5 at f_c/f_s = 0.06 (6 Hz at 100 Hz), 2e-4 at 0.1, 7e-3 at 0.2
-    (see :func:`spline_p`).
+    relative 1e-7 at f_c/f_s = 0.06 (6 Hz at 100 Hz), 2.5e-6 at 0.1, 2.7e-4 at 0.2
+    (see :func:`spline_p`). Polynomials of degree <= 2 (the penalty's null space) pass unchanged.
 
 ``"butterworth"``
     Zero-lag Butterworth: ``scipy.signal.butter(butterworth_order, cutoff_hz)`` run forward and
@@ -31,7 +31,8 @@ Three methods, chosen by :class:`FilterSpec`:
 
 ``"none"``
     The data unchanged; derivatives from the interpolating natural quintic spline through them
-    (exact for polynomials of degree <= 5 away from the ends, consistent with x by construction).
+    (consistent with x by construction; exact for degree <= 2, for higher degrees the natural end
+    conditions cost accuracy only within a few samples of the ends).
 
 Gaps (all methods): x is cut into segments at leading/trailing NaN and at interior NaN runs longer
 than ``max_gap_frames``; each segment is processed on its own, so no output depends on data across a

@@ -5,6 +5,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_simpson
 from scipy.interpolate import BSpline
 
 from core.errors import ParameterError
@@ -155,6 +156,21 @@ def test_derivatives_of_slow_sine(method: Method) -> None:
     assert np.abs(xs[mid] - x[mid]).max() < 1e-4 * 0.05
     assert np.abs(d[mid] - 0.05 * w * np.cos(w * t[mid])).max() < 1e-3 * 0.05 * w
     assert np.abs(dd[mid] + 0.05 * w**2 * np.sin(w * t[mid])).max() < 1e-3 * 0.05 * w**2
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_q_qd_qdd_mutually_consistent(method: Method) -> None:
+    """xd integrates to x_s and xdd to xd (one curve, not three separately filtered signals)."""
+    fs = 100.0
+    rng = np.random.default_rng(11)
+    x = np.cumsum(rng.normal(size=1500)) * 1e-2
+    if method == "none":
+        x = lowpass(x, fs)  # "none" is consistent only if the data are smooth enough to integrate
+    xs, d, dd = smooth_derivatives(x, fs, FilterSpec(method=method))
+    i1 = cumulative_simpson(d, dx=1 / fs, initial=0)
+    i2 = cumulative_simpson(dd, dx=1 / fs, initial=0)
+    assert np.abs(i1 - (xs - xs[0])).max() < 1e-4 * np.ptp(xs)
+    assert np.abs(i2 - (d - d[0])).max() < 2e-3 * np.ptp(d)
 
 
 @pytest.mark.parametrize("method", ["spline", "butterworth"])
