@@ -112,8 +112,10 @@ def file_points_missing(trial: Trial) -> dict[str, list[str]]:
     missing: dict[str, list[str]] = {}
     for seg, code in _PIG_SEGMENTS.items():
         need = [code + k for k in "OALP"]
-        if seg.endswith("foot"):
-            need.append(code[0] + "TIO")  # the foot origin is the ankle centre
+        if seg.endswith("thigh"):
+            need.append(code[0] + "FEO")  # the distal end, the knee centre
+        if seg.endswith("shank") or seg.endswith("foot"):
+            need.append(code[0] + ("FEO" if seg.endswith("shank") else "TIO"))  # our origin
         gone = [lab for lab in need if lab not in trial.segment_points
                 or not np.isfinite(trial.segment_points[lab]).any()]
         if gone:
@@ -126,7 +128,8 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
 
     PiG axes x = (A-O)/s, y = (L-O)/s, z = (P-O)/s; pelvis, femur and tibia map 1:1 onto ours.
     PiG's foot has x dorsal, y left, z toe->heel: ours is x = -z_PiG, y = y_PiG, z = x_PiG, and
-    its origin is moved from the toe point FOO to the ankle centre TIO.
+    Origins: pelvis PELO; thigh the hip centre FEP; shank the knee centre FEO (PiG's TIO is the
+    ankle); foot the ankle centre TIO (PiG's FOO is a toe point).
     """
     missing = file_points_missing(trial)
     if missing:
@@ -138,7 +141,10 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
         axes = np.stack([sp[code + "A"] - o, sp[code + "L"] - o, sp[code + "P"] - o], axis=2)
         if seg.endswith("foot"):
             axes = np.stack([-axes[:, :, 2], axes[:, :, 1], axes[:, :, 0]], axis=2)
-            o = sp[code[0] + "TIO"]
+        # our origins: thigh at the hip centre (FEP), shank at the knee (FEO), foot at the ankle (TIO)
+        origin_label = {"FE": "FEP", "TI": "FEO", "FO": "TIO"}.get(code[1:])
+        if origin_label:
+            o = sp[code[0] + origin_label]
         poses[seg] = Pose(origin=np.array(o, dtype=float), rotation=orthonormalise(axes))
     centres = {}
     distal = {}
