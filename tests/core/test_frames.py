@@ -57,7 +57,7 @@ def test_marker_joint_centres_match_plugin_gait():
     trial = _trial("PiGKad_Motion.c3d")
     f = segment_poses(trial, source="file")
     m = segment_poses(trial, source="markers")
-    err = {k: np.nanmax(np.linalg.norm(m.joint_centres[k] - f.joint_centres[k], axis=1)) for k in f.joint_centres}
+    err = {k: np.nanmax(np.linalg.norm(m.joint_centres[k] - v, axis=1)) for k, v in f.joint_centres.items()}
     assert err["left_hip"] < 1e-3 and err["right_hip"] < 1e-3  # Davis regression as PiG: exact
     for k in ("left_knee", "right_knee", "left_ankle", "right_ankle"):
         assert err[k] < 0.005, (k, err[k])
@@ -111,7 +111,8 @@ def test_missing_anthropometrics():
                      ankle_width_right_m=0.08)
     poses = segment_poses(trial, source="markers", subject=widths)
     # no height: leg length measured from the markers; no static data: offsets 0
-    assert {"marker_diameter_m", "inter_asis_m", "leg_length_left_m", "leg_length_right_m"} <= set(poses.assumed)
+    expected = {"marker_diameter_m", "inter_asis_m", "leg_length_left_m", "leg_length_right_m"}
+    assert expected <= set(poses.assumed)
     assert poses.assumed["static_offsets_rad.left_static_plantar_flexion"] == 0.0
     assert 0.7 < poses.assumed["leg_length_left_m"] < 1.2
     with pytest.raises(ParameterError):
