@@ -1,0 +1,326 @@
+"""The paper's chain as a tree: an immutable ``ChainModel`` and its ``ChainData`` workspace.
+
+Degrees of freedom (nq = 24), in this order (the paper's J1..J15, extended to both legs):
+
+====  ================  ==========  ====  =======================================
+dof   name              type        axis  joint origin in the parent body frame
+====  ================  ==========  ====  =======================================
+0-2   root_ty/tx/tz     prismatic   Y,X,Z lab origin (q = pelvis origin y, x, z, m)
+3-5   root_ry/rx/rz     revolute    Y,X,Z 0 (upper-body orientation in the lab)
+6-8   left_hip_y/x/z    revolute    Y,X,Z ``offsets["left_hip"]``, upper-body frame
+9-11  left_knee_y/x/z   revolute    Y,X,Z ``offsets["left_knee"]``, left-thigh frame
+12-14 left_ankle_y/x/z  revolute    Y,X,Z ``offsets["left_ankle"]``, left-shank frame
+15-23 right_...         as left
+====  ================  ==========  ====  =======================================
+
+Each revolute triple is the Cardan sequence ``R_IJ = Rot(y, q1) Rot(x, q2) Rot(z, q3)`` with
+its three joints at one point; only the last link of a triple carries a mass (the segment):
+dof 5 = ``upper_body``, 8 = ``left_thigh``, 11 = ``left_shank``, 14 = ``left_foot`` and so on.
+Segment frames: x anterior, y left, z proximal/up (the foot: x heel->toe, z up).
+
+"Joints" (the anatomical ones, whose loads are reported): ``root`` (lab -> upper body through
+J1..J6: the residual), ``left_hip``, ``left_knee``, ``left_ankle``, ``right_...``; joint k has
+the distal body ``BODIES[k]`` and ``model.joint_index[joint]`` is the slice of its dofs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Protocol
+
+import numpy as np
+
+from core.errors import ParameterError
+
+SIDES = ("left", "right")
+LEG_JOINTS = ("hip", "knee", "ankle")
+LEG_SEGMENTS = ("thigh", "shank", "foot")
+BODIES = ("upper_body", "left_thigh", "left_shank", "left_foot", "right_thigh", "right_shank", "right_foot")
+JOINTS = ("root", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
+PROXIMAL = {
+    "root": "lab",
+    **{f"{s}_hip": "upper_body" for s in SIDES},
+    **{f"{s}_knee": f"{s}_thigh" for s in SIDES},
+    **{f"{s}_ankle": f"{s}_shank" for s in SIDES},
+}
+OFFSET_KEYS = tuple(f"{s}_{j}" for s in SIDES for j in LEG_JOINTS)
+TRIPLE_AXES = (1, 0, 2)  # y, x, z
+
+
+class SegmentInertiaLike(Protocol):
+    """What the model reads from core.segments.SegmentInertia."""
+
+    mass_kg: float
+    com_m: np.ndarray
+    inertia_kgm2: np.ndarray
+    length_m: float
+
+
+@dataclass(frozen=True)
+class LegParams:
+    """The two legs' link parameters stacked side by side (component-major, for the RNEA).
+
+    Per leg dof k (0..8): offset[k] (3, 2, 1) m or None when zero on both sides; per leg dof
+    that carries a segment: mass (2, 1) kg, com (3, 2, 1) m, inertia (3, 3, 2, 1) kg·m²
+    (None when the link is massless on both sides).
+    """
+
+    offset: tuple[np.ndarray | None, ...]
+    mass: tuple[np.ndarray | None, ...]
+    com: tuple[np.ndarray | None, ...]
+    inertia: tuple[np.ndarray | None, ...]
+
+
+def _leg_params(offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray) -> LegParams:
+    off: list[np.ndarray | None] = []
+    ms: list[np.ndarray | None] = []
+    cs: list[np.ndarray | None] = []
+    ins: list[np.ndarray | None] = []
+    for k in range(9):
+        dofs = [6 + k, 15 + k]
+        o = offsets[dofs].T[:, :, None].copy()
+        off.append(None if not np.any(o) else o)
+        if np.any(mass[dofs]) or np.any(inertia[dofs]):
+            ms.append(mass[dofs][:, None].copy())
+            cs.append(com[dofs].T[:, :, None].copy())
+            ins.append(np.moveaxis(inertia[dofs], 0, -1)[:, :, :, None].copy())
+        else:
+            ms.append(None)
+            cs.append(None)
+            ins.append(None)
+    return LegParams(tuple(off), tuple(ms), tuple(cs), tuple(ins))
+
+
+@dataclass(frozen=True)
+class ChainModel:
+    """The fixed description of the tree; build it with :func:`build_model`.
+
+    dof_names, parents (-1 = the lab), joint_types ("prismatic"|"revolute"), axes (0 = x,
+    1 = y, 2 = z, in the joint's own frame) and offsets ((nq, 3) m, the joint origin in the
+    parent link's frame at q = 0) describe the dofs; mass (nq,) kg, com ((nq, 3) m, link frame,
+    from its origin) and inertia ((nq, 3, 3) kg·m², about the COM, link frame) the links
+    (zero for the massless ones). inertias: the segment parameters the model was built from.
+    joint_index: joint (or "root_translation", "root_rotation") -> slice of dofs.
+    body_index: body -> index into the per-joint/per-body arrays of :class:`ChainData`.
+    body_dof: body -> the dof of its link (last of its triple).
+    """
+
+    dof_names: tuple[str, ...]
+    parents: tuple[int, ...]
+    joint_types: tuple[str, ...]
+    axes: tuple[int, ...]
+    offsets: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+    inertias: Mapping[str, SegmentInertiaLike]
+    joint_index: Mapping[str, slice]
+    body_index: Mapping[str, int]
+    body_dof: Mapping[str, int]
+    legs: LegParams = field(repr=False, compare=False)
+    joints: tuple[str, ...] = JOINTS
+    bodies: tuple[str, ...] = BODIES
+    proximal: Mapping[str, str] = field(default_factory=lambda: MappingProxyType(dict(PROXIMAL)))
+
+    @property
+    def nq(self) -> int:
+        return len(self.dof_names)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return float(self.mass.sum())
+
+    def leg_dof(self, side: str, k: int) -> int:
+        """Dof index of the k-th (0..8) leg dof of ``side``."""
+        return 6 + 9 * SIDES.index(side) + k
+
+
+def _vector3(value: object, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(name, "must be a 3-vector of numbers") from exc
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ParameterError(name, f"must be a finite 3-vector in m, got shape {v.shape}")
+    return v
+
+
+def _check_inertia(seg: str, p: SegmentInertiaLike) -> tuple[float, np.ndarray, np.ndarray]:
+    try:
+        mass = float(p.mass_kg)
+        com = np.asarray(p.com_m, dtype=float)
+        inertia = np.asarray(p.inertia_kgm2, dtype=float)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise ParameterError(f"segments.{seg}", "needs mass_kg, com_m (3,) and inertia_kgm2 (3, 3)") from exc
+    if not np.isfinite(mass) or mass < 0:
+        raise ParameterError(f"segments.{seg}.mass_kg", f"must be finite and >= 0 kg, got {mass}")
+    if com.shape != (3,) or not np.all(np.isfinite(com)):
+        raise ParameterError(f"segments.{seg}.com_m", "must be a finite 3-vector in m")
+    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+        raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be a finite 3x3 matrix in kg·m²")
+    scale = max(1.0, float(np.abs(inertia).max()))
+    if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
+        raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be symmetric")
+    if np.linalg.eigvalsh(inertia).min() < -1e-12 * scale:
+        raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be positive semi-definite")
+    return mass, com, 0.5 * (inertia + inertia.T)
+
+
+def build_model(
+    inertias: Mapping[str, SegmentInertiaLike], offsets: Mapping[str, object]
+) -> ChainModel:
+    """The tree from segment parameters and joint offsets.
+
+    inertias: segment -> SegmentInertia for every name in ``BODIES`` (mass kg >= 0, COM (3,) m
+    in the segment frame from its origin, inertia (3, 3) kg·m² about the COM, segment frame).
+    offsets: "left_hip"/"right_hip" (3,) m in the upper-body frame, "left_knee" (3,) m in the
+    thigh frame, "left_ankle" (3,) m in the shank frame, and the same for the right.
+    Raises ParameterError when a segment or an offset is missing or not physical.
+    """
+    missing = [b for b in BODIES if b not in inertias]
+    if missing:
+        raise ParameterError("segments", "missing segment parameters for " + ", ".join(missing))
+    missing = [k for k in OFFSET_KEYS if k not in offsets]
+    if missing:
+        raise ParameterError("offsets", "missing joint offsets for " + ", ".join(missing))
+
+    names: list[str] = ["root_ty", "root_tx", "root_tz", "root_ry", "root_rx", "root_rz"]
+    parents: list[int] = [-1, 0, 1, 2, 3, 4]
+    types: list[str] = ["prismatic"] * 3 + ["revolute"] * 3
+    axes: list[int] = [1, 0, 2, 1, 0, 2]
+    offs: list[np.ndarray] = [np.zeros(3) for _ in range(6)]
+    body_dof = {"upper_body": 5}
+    joint_index = {"root": slice(0, 6), "root_translation": slice(0, 3), "root_rotation": slice(3, 6)}
+    for side in SIDES:
+        for k, (joint, seg) in enumerate(zip(LEG_JOINTS, LEG_SEGMENTS, strict=True)):
+            first = len(names)
+            parent = body_dof["upper_body"] if k == 0 else first - 1
+            offset = _vector3(offsets[f"{side}_{joint}"], f"offsets.{side}_{joint}")
+            for m, ax in enumerate(TRIPLE_AXES):
+                names.append(f"{side}_{joint}_{'xyz'[ax]}")
+                parents.append(parent if m == 0 else first + m - 1)
+                types.append("revolute")
+                axes.append(ax)
+                offs.append(offset if m == 0 else np.zeros(3))
+            joint_index[f"{side}_{joint}"] = slice(first, first + 3)
+            body_dof[f"{side}_{seg}"] = first + 2
+
+    nq = len(names)
+    mass = np.zeros(nq)
+    com = np.zeros((nq, 3))
+    inertia = np.zeros((nq, 3, 3))
+    for body, dof in body_dof.items():
+        mass[dof], com[dof], inertia[dof] = _check_inertia(body, inertias[body])
+    offsets_arr = np.array(offs)
+    for arr in (offsets_arr, mass, com, inertia):
+        arr.setflags(write=False)
+    return ChainModel(
+        dof_names=tuple(names),
+        parents=tuple(parents),
+        joint_types=tuple(types),
+        axes=tuple(axes),
+        offsets=offsets_arr,
+        mass=mass,
+        com=com,
+        inertia=inertia,
+        inertias=MappingProxyType({b: inertias[b] for b in BODIES}),
+        joint_index=MappingProxyType(joint_index),
+        body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
+        body_dof=MappingProxyType(body_dof),
+        legs=_leg_params(offsets_arr, mass, com, inertia),
+    )
+
+
+class ChainData:
+    """Preallocated float64 workspace for one model and a number of frames; reused across calls.
+
+    After :func:`core.rnea.rnea`, per joint k (order ``model.joints``; its distal body is
+    ``model.bodies[k]``, index ``model.body_index[body]``), frame-major views:
+
+    - ``joint_force_local[k]``, ``joint_moment_local[k]``: (n, 3) N, N·m, the force and moment
+      the proximal body exerts on the distal one at the joint origin (for the root: the lab on
+      the upper body through J1..J6, at the pelvis origin), resolved in the distal body frame;
+    - ``joint_force_lab[k]``, ``joint_moment_lab[k]``: the same resolved in the lab frame;
+    - per body k: ``rotation[k]`` (n, 3, 3) (columns = body axes in the lab), ``origin[k]``
+      (n, 3) m lab, ``omega_local[k]`` / ``omega_lab[k]`` (n, 3) rad/s angular velocity,
+      ``domega_local[k]`` (n, 3) rad/s², ``accel_local[k]`` (n, 3) m/s² acceleration of the
+      body origin (gravity included as the base acceleration, i.e. a - g);
+    - ``tau`` (n, nq): the last generalised forces (N for dofs 0-2, N·m for the rest).
+    """
+
+    def __init__(self, model: ChainModel, n_frames: int) -> None:
+        n = int(n_frames)
+        if n < 1:
+            raise ParameterError("n_frames", f"must be >= 1, got {n_frames}")
+        self.n_frames = n
+        self.nq = model.nq
+        nb = len(model.bodies)
+        # Component-major stores: (3, n_bodies, n) vectors, (3, 3, n_bodies, n) rotations.
+        self.f_local = np.zeros((3, nb, n))
+        self.n_local = np.zeros((3, nb, n))
+        self.f_lab = np.zeros((3, nb, n))
+        self.n_lab = np.zeros((3, nb, n))
+        self.omega = np.zeros((3, nb, n))
+        self.domega = np.zeros((3, nb, n))
+        self.accel = np.zeros((3, nb, n))
+        self.rot = np.zeros((3, 3, nb, n))
+        self.pos = np.zeros((3, nb, n))
+        self.tau_cm = np.zeros((model.nq, n))
+
+    @staticmethod
+    def _fm(a: np.ndarray) -> np.ndarray:
+        return np.moveaxis(a, 0, -1)
+
+    @property
+    def joint_force_local(self) -> np.ndarray:
+        """(n_joints, n, 3) N, view."""
+        return self._fm(self.f_local)
+
+    @property
+    def joint_moment_local(self) -> np.ndarray:
+        """(n_joints, n, 3) N·m, view."""
+        return self._fm(self.n_local)
+
+    @property
+    def joint_force_lab(self) -> np.ndarray:
+        return self._fm(self.f_lab)
+
+    @property
+    def joint_moment_lab(self) -> np.ndarray:
+        return self._fm(self.n_lab)
+
+    @property
+    def omega_local(self) -> np.ndarray:
+        """(n_bodies, n, 3) rad/s, body frame, view."""
+        return self._fm(self.omega)
+
+    @property
+    def omega_lab(self) -> np.ndarray:
+        """(n_bodies, n, 3) rad/s, lab frame (computed)."""
+        w = self.rot[:, 0] * self.omega[0] + self.rot[:, 1] * self.omega[1] + self.rot[:, 2] * self.omega[2]
+        return self._fm(w)
+
+    @property
+    def domega_local(self) -> np.ndarray:
+        return self._fm(self.domega)
+
+    @property
+    def accel_local(self) -> np.ndarray:
+        return self._fm(self.accel)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(n_bodies, n, 3, 3), view; ``rotation[k][t] @ x_body = x_lab``."""
+        return np.moveaxis(self.rot, (0, 1), (2, 3))
+
+    @property
+    def origin(self) -> np.ndarray:
+        """(n_bodies, n, 3) m, lab frame, view."""
+        return self._fm(self.pos)
+
+    @property
+    def tau(self) -> np.ndarray:
+        """(n, nq), view of the last result."""
+        return self.tau_cm.T
