@@ -1,23 +1,94 @@
-"""The FastAPI application."""
+"""The FastAPI application: routers, the error handler, the database and the embedded workers."""
 
 from __future__ import annotations
 
-from fastapi import FastAPI
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import HTMLResponse
 
+from app.auth.routes import router as auth_router
+from app.compare.routes import router as compare_router
+from app.db import make_engine, make_sessionmaker
+from app.errors import install_error_handlers
+from app.jobs import handlers
+from app.jobs.queue import DatabaseQueue
+from app.jobs.routes import router as jobs_router
+from app.jobs.worker import WorkerPool
+from app.migrate import check_schema
+from app.results.routes import router as results_router
+from app.sessions.routes import router as sessions_router
 from app.settings import Settings, get_settings
+from app.subjects.routes import router as subjects_router
+from app.trials.routes import router as trials_router
+from app.web import router as web_router
+
+log = logging.getLogger("gaitid.app")
+
+# Every API router; other modules add theirs with app.include_router (see create_app).
+ROUTERS: list[APIRouter] = [
+    auth_router,
+    subjects_router,
+    sessions_router,
+    trials_router,
+    jobs_router,
+    results_router,
+    compare_router,
+]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
-    app = FastAPI(title="gaitid", version="0.1.0", openapi_url="/openapi.json")
+    engine = make_engine(settings.resolved_database_url)
+    queue = DatabaseQueue(engine, lease_seconds=settings.lease_seconds)
 
-    @app.get("/api/v1/health")
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        check_schema(engine)  # refuses to start on an outdated schema, saying what to run
+        handlers.load(settings.job_plugins)
+        pool = None
+        if settings.workers > 0:
+            pool = WorkerPool(
+                sessions=app.state.sessionmaker, queue=queue, settings=settings, n=settings.workers
+            )
+            pool.start()
+            log.info("embedded worker pool: %d thread(s)", settings.workers)
+        app.state.worker_pool = pool
+        try:
+            yield
+        finally:
+            if pool is not None:
+                pool.stop()
+            engine.dispose()
+
+    app = FastAPI(title="gaitid", version="0.1.0", openapi_url="/openapi.json", lifespan=lifespan)
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = make_sessionmaker(engine)
+    app.state.queue = queue
+    install_error_handlers(app)
+    if settings.allowed_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.allowed_origins,
+            allow_credentials=True,
+            allow_methods=["*"],
+            allow_headers=["*"],
+        )
+
+    @app.get("/api/v1/health", tags=["health"])
     def health() -> dict[str, str]:
         return {"status": "ok"}
 
+    for router in ROUTERS:
+        app.include_router(router)
+    app.include_router(web_router)  # the viewer: /ui/ pages, /static/, /viewer/viser/, the replay route
+
     @app.get("/", response_class=HTMLResponse, include_in_schema=False)
     def index() -> str:
-        return "<!doctype html><title>gaitid</title><h1>gaitid</h1>"
+        return "<!doctype html><title>gaitid</title><h1>gaitid</h1><p>API: <a href=/docs>/docs</a></p>"
 
     return app

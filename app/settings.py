@@ -21,6 +21,10 @@ class Settings(BaseSettings):
     lease_seconds: float = 120.0
     max_attempts: int = 3
     allowed_origins: list[str] = Field(default_factory=list)
+    job_plugins: list[str] = Field(
+        default_factory=list, description="modules imported by workers that register more job handlers"
+    )
+    poll_interval_seconds: float = Field(default=0.5, description="how often an idle worker looks for jobs")
 
     @property
     def resolved_database_url(self) -> str:

@@ -7,12 +7,10 @@ from sqlalchemy import engine_from_config, pool
 
 config = context.config
 
-try:
-    from app.db import Base
+import app.models  # noqa: F401,E402  (registers every table on Base.metadata)
+from app.db import Base  # noqa: E402
 
-    target_metadata = Base.metadata
-except ImportError:  # before the first model exists
-    target_metadata = None
+target_metadata = Base.metadata
 
 
 def run_migrations_online() -> None:

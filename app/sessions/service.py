@@ -1,0 +1,49 @@
+"""Sessions of a subject: create, read, update, delete."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from sqlalchemy.orm import Session
+
+from app.errors import NotFound
+from app.models import Session as VisitSession
+from app.models import User
+from app.sessions import repository as repo
+from app.sessions.schemas import SessionCreate, SessionUpdate
+from app.subjects import repository as subject_repo
+from app.subjects import service as subjects
+
+
+def get(db: Session, user: User, session_id: int) -> VisitSession:
+    visit = repo.get(db, user.lab_id, session_id)
+    if visit is None:
+        raise NotFound(f"session {session_id} not found")
+    return visit
+
+
+def list_for_subject(db: Session, user: User, subject_id: int) -> Sequence[VisitSession]:
+    subjects.get(db, user, subject_id)
+    return repo.list_for_subject(db, user.lab_id, subject_id)
+
+
+def create(db: Session, user: User, subject_id: int, data: SessionCreate) -> VisitSession:
+    subject = subjects.get(db, user, subject_id)
+    return repo.add(db, VisitSession(lab_id=user.lab_id, subject_id=subject.id, **data.model_dump()))
+
+
+def update(db: Session, user: User, session_id: int, data: SessionUpdate) -> VisitSession:
+    visit = get(db, user, session_id)
+    for key, value in data.model_dump(exclude_unset=True).items():
+        if key == "label" and value is None:
+            continue
+        setattr(visit, key, value)
+    db.flush()
+    return visit
+
+
+def delete(db: Session, user: User, session_id: int) -> dict[str, int]:
+    visit = get(db, user, session_id)
+    counts = {"sessions": 1, **subject_repo.count_dependents(db, session_id=visit.id)}
+    subject_repo.delete(db, visit)
+    return counts
