@@ -231,12 +231,11 @@ def _run(
     T = 1.0 / float(rate_hz)
     for cols in _group_columns(finite).values():
         pattern = finite[:, cols[0]]
+        sel: slice | list[int] = slice(None) if len(cols) == y.shape[1] else cols  # views when possible
         for lo, hi in _segments(pattern, spec.max_gap_frames):
-            seg = y[lo:hi, cols]
-            w = pattern[lo:hi]
-            res = _process(seg, w, T, spec, derivatives)
+            res = _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)
             for o, r in zip(out, res, strict=True):
-                o[lo:hi, cols] = r
+                o[lo:hi, sel] = r
     full = [o.reshape(shape) for o in out]
     if derivatives:
         return full[0], full[1], full[2]
@@ -284,7 +283,7 @@ def _natural_bc(k: int) -> tuple[list[tuple[int, FloatArray]], list[tuple[int, F
 def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatArray], FloatArray]:
     """Least-squares quadratic q through the valid samples, and y - q.
 
-    Every method here reproduces quadratics exactly (they are the penalty's null space), so
+    Both splines reproduce quadratics exactly (the smoothing penalty's null space), so
     S(y) = q + S(y - q); working on the residual keeps the solve and the 2nd-derivative stencil
     (which divides by T^2) from losing digits to a large offset or trend.
     Returns ([q, q', q''] each (L, k), y - q with NaN where w is False).
@@ -294,8 +293,10 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
     V = np.stack([np.ones(L), u, u * u], axis=1)
     Vw = V[w]
-    coef = np.linalg.solve(Vw.T @ Vw, Vw.T @ y[w])  # (3, k); u in [-1, 1] keeps this well conditioned
-    q = V @ coef
+    # einsum, not BLAS matmul: these skinny products are tiny, and threaded BLAS contends on small hosts
+    rhs = np.einsum("li,lk->ik", Vw, y if w.all() else y[w])
+    coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # (3, k); u in [-1, 1]: well conditioned
+    q = np.einsum("li,ik->lk", V, coef)
     qd = (coef[1] + 2.0 * coef[2] * u[:, None]) / (h * T)
     qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)
     return [q, qd, np.array(qdd)], y - q
