@@ -27,7 +27,7 @@ from core.forceplates import assign_plates, foot_wrenches
 from core.frames import SegmentPoses, segment_poses
 from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
-from core.rnea import joint_moments, joint_reaction_forces, rnea
+from core.rnea import joint_moments, joint_powers, joint_reaction_forces, joint_torques, rnea, root_residual
 from core.segments import segment_parameters
 from core.trial import Event, Side, Subject, Trial
 
@@ -236,7 +236,6 @@ def _check_mass(subject: Subject) -> float:
 def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Constant joint offsets in the parent frame (median over frames) and segment lengths."""
     jc = poses.joint_centres
-    pel = poses.poses["pelvis"]
     offsets: dict[str, np.ndarray] = {}
     lengths: dict[str, float] = {}
 
@@ -251,10 +250,8 @@ def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[s
         offsets[f"{side}_ankle"] = local(f"{side}_shank", jc[f"{side}_ankle"])
         lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
         lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
-        toe = poses.distal_points[f"{side}_foot"]
-        lengths[f"{side}_foot"] = float(np.nanmedian(np.linalg.norm(toe - jc[f"{side}_ankle"], axis=1)))
-    lengths["pelvis"] = float(np.linalg.norm(offsets["left_hip"] - offsets["right_hip"]))
-    del pel
+        offsets[f"{side}_toe"] = local(f"{side}_foot", poses.distal_points[f"{side}_foot"])
+        lengths[f"{side}_foot"] = float(np.linalg.norm(offsets[f"{side}_toe"]))
     if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
         bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
         raise ParameterError("segments", f"segment length could not be measured for {', '.join(bad)}")
@@ -451,8 +448,11 @@ def _dynamics(
 ) -> Result:
     params = dict(options.params or {})
     table = str(params.get("table", "winter"))
-    inertias = segment_parameters(state.mass_kg, state.lengths, table=table, params=params)
-    offsets = _scaled_offsets(state, inertias)
+    toes = {f"{side}_foot": state.offsets[f"{side}_toe"] for side in SIDES if f"{side}_toe" in state.offsets}
+    inertias = segment_parameters(
+        state.mass_kg, state.lengths, table=table, params=params, height_m=state.height_m, distal_m=toes or None
+    )
+    offsets = {k: v for k, v in _scaled_offsets(state, inertias).items() if not k.endswith("_toe")}
     model = build_model(inertias, offsets)
     n = state.q.shape[0]
     data = ChainData(model, n)
@@ -465,10 +465,7 @@ def _dynamics(
     for side in SIDES:
         sides[side] = _side_outputs(model, data, tau, state, side, clinical, options)
 
-    root = model.joint_index["root"]
-    root_tau = tau[:, root]
-    residual_force = root_tau[:, [1, 0, 2]]  # J1..J3 are Y, X, Z: reorder to x, y, z
-    residual_moment = _root_moment_lab(model, data)
+    residual_force, residual_moment = root_residual(model, data)
     provenance = {
         "gaitid_version": _version(),
         "options": options.as_dict(),
@@ -503,11 +500,6 @@ def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
             out[f"{side}_{joint}"] = q[:, model.joint_index[f"{side}_{joint}"]]
     out["upper_body"] = q[:, model.joint_index["root"]][:, 3:6]
     return out
-
-
-def _root_moment_lab(model: Any, data: Any) -> np.ndarray:
-    """Residual moment at the root in the lab frame, N·m (what J4..J6 had to supply)."""
-    return np.asarray(data.joint_moment_lab[model.joint_index["root_rotation_joint"]])
 
 
 def _planes(m_distal: np.ndarray, side: str, joint: str) -> np.ndarray:
@@ -551,15 +543,9 @@ def _side_outputs(
             planes = vec  # resolved components (x, y, z) of the requested frame, not clinical planes
         moments[joint] = np.where(valid[:, None], planes, np.nan)
         moments_kg[joint] = moments[joint] / mass
-        taus[joint] = np.where(valid[:, None], tau[:, model.joint_index[name]], np.nan)
+        taus[joint] = np.where(valid[:, None], joint_torques(model, tau, name), np.nan)
         forces[joint] = np.where(valid[:, None], joint_reaction_forces(model, data, name), np.nan)
-        # Power = internal moment · relative angular velocity (lab frame), W/kg.
-        m_lab = joint_moments(model, data, name, frame="lab", convention="internal")
-        w_rel = data.omega_lab[model.body_index[f"{side}_{DISTAL[joint]}"]] - data.omega_lab[
-            model.body_index["upper_body" if joint == "hip" else f"{side}_{PROXIMAL[joint]}"]
-        ]
-        p = np.einsum("ni,ni->n", m_lab, w_rel) / mass
-        powers[joint] = np.where(valid, p, np.nan)
+        powers[joint] = np.where(valid, joint_powers(model, data, name) / mass, np.nan)
 
     strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
     offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]

@@ -322,13 +322,14 @@ def exact_state(demo: DemoTrial) -> KinematicState:
             valid[demo.time_s <= PRIOR_FOOT_OFF[side]] = False
         base_valid[side] = valid
     lengths = dict(demo.lengths)
+    offsets = dict(demo.offsets)
     for side in ("left", "right"):
         lengths[f"{side}_foot"] = float(np.linalg.norm(TOE_IN_FOOT_M))
-    lengths["pelvis"] = 2 * HIP_HALF_WIDTH_M
+        offsets[f"{side}_toe"] = TOE_IN_FOOT_M
     return KinematicState(
         time_s=demo.time_s, rate_hz=demo.rate_hz, first_frame=demo.first_frame,
         mass_kg=float(demo.subject.mass_kg or 0.0), height_m=demo.subject.height_m,
-        q=demo.q, qd=demo.qd, qdd=demo.qdd, offsets=demo.offsets, lengths=lengths,
+        q=demo.q, qd=demo.qd, qdd=demo.qdd, offsets=offsets, lengths=lengths,
         foot_load=foot_load, base_valid=base_valid, events=demo.events,
         meta={"frames_source": "exact"},
     )
