@@ -380,8 +380,8 @@ def _fit_spline(
     c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
     if lam > _REFINE_LAM:
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
-        # costs ~lam*eps relative. Refine with residuals whose penalty part is formed from exact third
-        # differences in extended precision (see _penalty_product).
+        # costs ~lam*eps relative. Refine with residuals whose penalty part keeps its digits (see
+        # _penalty_product); each step gains the factor's lam*eps again.
         for _ in range(2):
             res = rhs - B.T @ (wf[:, None] * (B @ c)) - lam * _penalty_product(c)
             c = c + cho_solve_banded(factor, res, check_finite=False)
@@ -391,23 +391,19 @@ def _fit_spline(
 def _penalty_product(c: FloatArray) -> FloatArray:
     """G @ c, G = D3^T M2 D3 (D3: third differences, M2: quadratic B-spline Gram).
 
-    Only the third differences cancel catastrophically for smooth c; they are formed in extended
-    precision, the rest (well-conditioned) in double.
+    For smooth c the third differences are tiny next to c. Formed as three successive differences of
+    neighbours (nearly equal, so each subtraction is exact by Sterbenz' lemma) they keep full
+    relative accuracy, unlike c3 - 3 c2 + 3 c1 - c0 or a product with the assembled G.
     """
-    cl = c.astype(np.longdouble)
-    z = np.asarray(cl[3:] - 3 * cl[2:-1] + 3 * cl[1:-2] - cl[:-3], dtype=np.float64)  # (L + 1, k)
+    z = np.diff(c, n=3, axis=0)  # (L + 1, k): B-spline coefficients of the (quadratic) 3rd derivative
     nz = z.shape[0]
     n_int = nz - 2  # knot intervals [k, k+1], k = 0..L-2
     m = np.zeros_like(z)
     for j in range(3):
         for i in range(3):
             m[j : j + n_int] += _E2[j, i] * z[i : i + n_int]
-    out = np.zeros_like(c)
-    out[:nz] -= m
-    out[1 : nz + 1] += 3 * m
-    out[2 : nz + 2] -= 3 * m
-    out[3 : nz + 3] += m
-    return out
+    # D3^T m = -(third differences of m zero-padded by 3 on both ends), successive again
+    return -np.diff(np.pad(m, ((3, 3), (0, 0))), n=3, axis=0)
 
 
 def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:

@@ -13,6 +13,8 @@ from core.filtering import (
     FilterSpec,
     Method,
     _fit_spline,
+    _penalty_product,
+    _stencils,
     lowpass,
     smooth_derivatives,
     spline_p,
@@ -364,3 +366,15 @@ def test_spline_accurate_at_high_rate(fs: float) -> None:
     mid = _interior(n)
     assert _amplitude(t[mid], xs[mid] - 0.4, f) == pytest.approx(h, rel=1e-9)
     assert _amplitude(t[mid], d[mid], f) == pytest.approx(h * 2 * np.pi * f, rel=1e-6)
+
+
+def test_penalty_product_equals_assembled_gram() -> None:
+    """G c from third differences (used to refine) equals the element-assembled penalty matrix."""
+    L = 40
+    c = np.random.default_rng(9).normal(size=(L + 4, 2))
+    _, _, _, E = _stencils()
+    G = np.zeros((L + 4, L + 4))
+    for k in range(L - 1):
+        G[k : k + 6, k : k + 6] += E
+    np.testing.assert_allclose(_penalty_product(c), G @ c, rtol=0, atol=1e-13)
+    assert np.abs(G @ (np.arange(L + 4.0) ** 2)).max() < 1e-10  # quadratics: the null space
