@@ -22,6 +22,7 @@ docs/c3d-reading.md for the rules.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -284,9 +285,11 @@ _FOOT_NAMES: dict[str, dict[str, tuple[str, ...]]] = {
     },
 }
 
-SHARED_MIN_FRAMES = 3  # frames with the COP nearer the other foot, inside the plate, to call it shared
+SHARED_MIN_FRAMES = 3  # frames the other foot stands (low) inside the outline to call the plate shared
 FOOT_COP_MAX_M = 0.12  # the owner's heel-toe line must pass this close to the COP (median)
-OFF_PLATE_MARGIN_M = 0.01  # a heel/toe marker this far outside the outline while loaded: partly off
+OFF_PLATE_MARGIN_M = 0.04  # heel/toe marker (low) this far outside the outline while loaded: partly off
+LOW_M = 0.02  # a landmark within this of its own lowest level (5th percentile) ...
+GROUND_SPEED_M_S = 0.5  # ... and slower than this horizontally is on the ground
 
 
 def _norm(label: str) -> str:
@@ -395,7 +398,7 @@ def assign_plates(
     reasons: dict[int, str] = {}
     involved: dict[int, tuple[str, ...]] = {}
     for plate in trial.plates:
-        side, reason, inv = _assign_one(plate, feet)
+        side, reason, inv = _assign_one(plate, feet, trial.rate_hz)
         sides[plate.index], reasons[plate.index], involved[plate.index] = side, reason, inv
     for k, v in override.items():
         sides[k] = v
@@ -405,46 +408,62 @@ def assign_plates(
     )
 
 
-def _assign_one(plate: ForcePlate, feet: dict[str, np.ndarray]) -> tuple[str, str, tuple[str, ...]]:
+def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(n, k) True where a landmark is on the ground: within ``LOW_M`` of its own lowest level
+    (5th percentile) and moving slower than ``GROUND_SPEED_M_S`` horizontally (a swinging toe
+    passes low but fast)."""
+    z = pts[:, :, 2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ground = np.nanpercentile(z, 5, axis=0)
+    if pts.shape[0] > 1:
+        speed = np.linalg.norm(np.gradient(pts[:, :, :2], axis=0), axis=2) * rate_hz
+    else:
+        speed = np.zeros(z.shape)
+    return np.isfinite(z) & (z < ground + LOW_M) & (speed < GROUND_SPEED_M_S)
+
+
+def _assign_one(
+    plate: ForcePlate, feet: dict[str, np.ndarray], rate_hz: float
+) -> tuple[str, str, tuple[str, ...]]:
     w = plate.at_points
     contacts = [(a, b) for a, b in _segments(w.loaded) if b - a >= 2]
     if not contacts:
         return "unusable", "not loaded", ()
     if not feet:
         return "unusable", "no foot markers to tell which foot stood on it", ("left", "right")
+    low = {side: _grounded(pts, rate_hz) for side, pts in feet.items()}
     owners: list[str] = []
     involved: set[str] = set()
     problems: list[str] = []
     for a, b in contacts:
         cop = w.cop[a:b, :2]
         dist: dict[str, np.ndarray] = {}
+        on: dict[str, int] = {}
         for side, pts in feet.items():
             seg = pts[a:b, :, :2]
             heel, toe = seg[:, 0], seg[:, 1] if seg.shape[1] > 1 else seg[:, 0]
             dist[side] = _dist_to_segment(cop, heel, toe)
+            inside = np.zeros(b - a, dtype=bool)
+            for k in range(pts.shape[1]):
+                inside |= low[side][a:b, k] & _inside(plate, pts[a:b, k, :2], 0.0)
+            on[side] = int(inside.sum())
         med = {s: float(np.nanmedian(d)) if np.isfinite(d).any() else np.inf for s, d in dist.items()}
         owner = min(med, key=lambda s: med[s])
         if not np.isfinite(med[owner]) or med[owner] > FOOT_COP_MAX_M:
             problems.append(f"no foot near the centre of pressure (frames {a}-{b - 1})")
-            involved.update(feet)
+            involved.update(s for s in feet if on[s] > 0)
             continue
         owners.append(owner)
         involved.add(owner)
         for other in feet:
-            if other == owner:
-                continue
-            over = np.zeros(b - a, dtype=bool)
-            for k in range(feet[other].shape[1]):
-                over |= _inside(plate, feet[other][a:b, k, :2], 0.0)
-            nearer = over & (dist[other] < dist[owner])
-            if int(nearer.sum()) >= SHARED_MIN_FRAMES:
+            if other != owner and on[other] >= SHARED_MIN_FRAMES:
                 problems.append(f"touched by both feet (frames {a}-{b - 1})")
                 involved.add(other)
-        pts = feet[owner][a:b, : min(2, feet[owner].shape[1]), :2]
+        pts = feet[owner][a:b, : min(2, feet[owner].shape[1]), :]
         for k in range(pts.shape[1]):
-            xy = pts[:, k]
-            ok = np.isfinite(xy).all(axis=1)
-            if (~_inside(plate, xy[ok], OFF_PLATE_MARGIN_M)).any():
+            sel = low[owner][a:b, k]
+            if (~_inside(plate, pts[sel, k, :2], OFF_PLATE_MARGIN_M)).any():
                 problems.append(f"{owner} foot partly off the plate (frames {a}-{b - 1})")
                 break
     if len(set(owners)) > 1:
@@ -502,6 +521,15 @@ def foot_wrenches(trial: Trial, assignment: PlateAssignment) -> dict[Side, FootL
                 on |= w.loaded
             elif s == "unusable" and side in assignment.involved.get(idx, ("left", "right")):
                 invalid |= w.loaded
+        count = np.zeros(n, dtype=int)
+        single_cop = np.full((n, 3), np.nan)
+        single_free = np.zeros((n, 3))
+        for idx, s in assignment.sides.items():
+            w = by_index[idx].at_points
+            if s == side:
+                count += w.loaded
+                single_cop[w.loaded] = w.cop[w.loaded]
+                single_free[w.loaded] = w.free_moment[w.loaded]
         fz = np.where(on, f[:, 2], 1.0)
         h = hz / fz
         px = (h * f[:, 0] - m0[:, 1]) / fz
@@ -509,6 +537,9 @@ def foot_wrenches(trial: Trial, assignment: PlateAssignment) -> dict[Side, FootL
         cop = np.column_stack([px, py, h])
         tz = m0[:, 2] - (px * f[:, 1] - py * f[:, 0])
         free = np.column_stack([np.zeros(n), np.zeros(n), np.where(on, tz, 0.0)])
+        one = count == 1  # one plate under the foot: its own COP and free moment, exactly
+        cop[one] = single_cop[one]
+        free[one] = single_free[one]
         cop[~on] = np.nan
         out[side] = FootLoad(force=f, cop=cop, free_moment=free, on_plate=on, invalid=invalid)
     return out

@@ -457,7 +457,9 @@ def read_c3d(
     n_frames = xyz.shape[0]
     if n_frames == 0:
         raise MissingDataError("the C3D file has zero frames")
-    first_frame = int(c["header"]["points"]["first_frame"]) + 1
+    # ezc3d's header first_frame is the C3D first frame minus one: (first_frame + i) / rate is the
+    # capture time the EVENT group and the other tools use.
+    first_frame = int(c["header"]["points"]["first_frame"])
 
     output_labels: dict[str, str] = {}
     for grp, kind in _OUTPUT_GROUPS.items():

@@ -58,7 +58,8 @@ def test_every_file_reads_into_a_consistent_trial(trials, name):
 def test_points_in_metres_first_frame_and_time(trials):
     t = trials["Qualisys.c3d"]
     assert t.rate_hz == 200.0
-    assert t.first_frame == 705  # POINT first_frame 704 (0-based in ezc3d's header) -> 1-based
+    assert t.first_frame == 704  # C3D header first frame 705, 1-based: 704 frames before this trial
+    assert t.time_s[0] == pytest.approx(704 / 200)
     assert t.n_frames == 340
     # pelvis markers of a standing/walking adult are about 0.8-1.1 m above the floor
     assert 0.7 < np.nanmedian(t.markers.get("L_IAS")[:, 2]) < 1.2
