@@ -63,8 +63,8 @@ class LegParams:
     """The two legs' link parameters stacked side by side (component-major, for the RNEA).
 
     Per leg dof k (0..8): offset[k] (3, 2, 1) m or None when zero on both sides; per leg dof
-    that carries a segment: mass (2, 1) kg, com (3, 2, 1) m, inertia (3, 3, 2, 1) kg·m²
-    (None when the link is massless on both sides).
+    that carries a segment: mass (2, 1) kg, com (3, 2, 1) m, inertia (3, 3, 2, 1) kg·m², or
+    its diagonal (3, 2, 1) when both sides' tensors are diagonal (None when massless).
     """
 
     offset: tuple[np.ndarray | None, ...]
@@ -85,7 +85,10 @@ def _leg_params(offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia:
         if np.any(mass[dofs]) or np.any(inertia[dofs]):
             ms.append(mass[dofs][:, None].copy())
             cs.append(com[dofs].T[:, :, None].copy())
-            ins.append(np.moveaxis(inertia[dofs], 0, -1)[:, :, :, None].copy())
+            full = np.moveaxis(inertia[dofs], 0, -1)[:, :, :, None]
+            diagonal = not np.any(full[~np.eye(3, dtype=bool)])
+            # A principal-axis tensor (the usual table) is kept as its diagonal (3, 2, 1).
+            ins.append(np.einsum("ii...->i...", full).copy() if diagonal else full.copy())
         else:
             ms.append(None)
             cs.append(None)

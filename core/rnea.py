@@ -48,25 +48,16 @@ def _frames_array(name: str, x: object, n: int, width: int) -> np.ndarray:
     return a
 
 
-def _rot_cm(axis: int, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Component-major ``Rot(axis, θ)`` (3, 3, *batch)."""
-    i, j = sp.PLANE[axis]
-    r = np.zeros((3, 3, *c.shape))
-    r[axis, axis] = 1.0
-    r[i, i] = c
-    r[j, j] = c
-    r[j, i] = s
-    r[i, j] = -s
-    return r
-
-
 def _body_wrench(
     m: np.ndarray | float, c: np.ndarray, inertia: np.ndarray, w: np.ndarray, dw: np.ndarray, a: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """F = m v̇_c and N + P_c × F (moment about the link origin), component-major."""
     acc_c = a + sp.cross(dw, c) + sp.cross(w, sp.cross(w, c))
     force = m * acc_c
-    moment = sp.inertia_times(inertia, dw) + sp.cross(w, sp.inertia_times(inertia, w)) + sp.cross(c, force)
+    if inertia.ndim == dw.ndim:  # principal axes: the diagonal only
+        moment = inertia * dw + sp.cross(w, inertia * w) + sp.cross(c, force)
+    else:
+        moment = sp.inertia_times(inertia, dw) + sp.cross(w, sp.inertia_times(inertia, w)) + sp.cross(c, force)
     return force, moment
 
 
@@ -151,85 +142,63 @@ def _rnea_block(
     cq, sq = np.cos(qT[3:]), np.sin(qT[3:])  # revolute dofs 3..23
 
     # ---------------------------------------------------------------- outward: root J1..J6
-    w: sp.Vec = None
-    dw: sp.Vec = None
-    a: np.ndarray = np.broadcast_to((-g)[:, None], (3, m))
-    rot: np.ndarray | None = None  # columns: link axes in the lab; None = identity
+    # The state of a link is one stacked array X (3, 6, *batch): X[:, 0] = ω, X[:, 1] = ω̇,
+    # X[:, 2] = v̇ (link frame), X[k, 3 + r] = R[r, k] (column k of the link's rotation in the
+    # lab). An elementary rotation transforms all six alike, so one in-place step serves them.
+    if any(t == "prismatic" for t in types[3:6]) or any(t != "prismatic" for t in types[:3]):
+        raise ParameterError("model", "the root must be three translations then three rotations")
+    a0 = np.broadcast_to((-g)[:, None], (3, m))
     pos = np.zeros((3, m))
     p_full: list[np.ndarray | None] = []
+    x = np.zeros((3, 6, m))
+    x[:, 2] = a0
+    for k in range(3):
+        x[k, 3 + k] = 1.0
     for j in range(6):
         ax = axes[j]
-        off = offsets[j]
-        if types[j] == "prismatic":
+        if types[j] == "prismatic":  # J1..J3: the base does not rotate, R = I, ω = 0
             p = np.zeros((3, m))
-            p += off[:, None]
+            p += offsets[j][:, None]
             p[ax] += qT[j]
             p_full.append(p)
-            extra = sp.add(sp.cross(dw, p), sp.cross(w, sp.cross(w, p)))
-            extra = sp.add(extra, sp.cross_axis(w, ax, 2.0 * qdT[j]))
-            a = a + extra if extra is not None else a.copy()
-            a[ax] += qddT[j]
-            pos += p if rot is None else sp.matvec(rot, p)
+            x[ax, 2] += qddT[j]
+            pos += p
         else:
-            pr = off[:, None] if np.any(off) else None
+            pr = offsets[j][:, None] if np.any(offsets[j]) else None
             p_full.append(pr)
-            if pr is not None:
-                extra = sp.add(sp.cross(dw, pr), sp.cross(w, sp.cross(w, pr)))
-                a = a if extra is None else a + extra
-                pos += pr if rot is None else sp.matvec(rot, pr)
-            c, s = cq[j - 3], sq[j - 3]
-            w, dw, a = _revolute_out(ax, c, s, qdT[j], qddT[j], w, dw, a)
-            rot = _rot_cm(ax, c, s) if rot is None else sp.rotate_columns(rot, ax, c, s)
-    assert w is not None and dw is not None and rot is not None
+            _out_step(x, pos, ax, cq[j - 3], sq[j - 3], qdT[j], qddT[j], pr)
     ub = model.body_index["upper_body"]
+    w, dw, a = x[:, 0], x[:, 1], x[:, 2]
     data.omega[:, ub, sl], data.domega[:, ub, sl], data.accel[:, ub, sl] = w, dw, a
-    data.rot[:, :, ub, sl], data.pos[:, ub, sl] = rot, pos
+    data.rot[:, :, ub, sl], data.pos[:, ub, sl] = x[:, 3:6].transpose(1, 0, 2), pos
 
     # ---------------------------------------------------------------- outward: both legs
-    # Working vectors (3, 2, m) for (left, right), rotated in place dof after dof.
+    # The same, batched over the sides: (3, 6, 2, m) for (left, right).
     lp = model.legs
     qdL = qdT[6:].reshape(2, 9, m).transpose(1, 0, 2)  # (9, 2, m)
     qddL = qddT[6:].reshape(2, 9, m).transpose(1, 0, 2)
     cL = cq[3:].reshape(2, 9, m).transpose(1, 0, 2)
     sL = sq[3:].reshape(2, 9, m).transpose(1, 0, 2)
-    lw = np.repeat(w[:, None], 2, axis=1)
-    ldw = np.repeat(dw[:, None], 2, axis=1)
-    la = np.repeat(a[:, None], 2, axis=1)
-    lrot = np.repeat(rot[:, :, None], 2, axis=2)
+    lx = np.repeat(x[:, :, None], 2, axis=2)
     lpos = np.repeat(pos[:, None], 2, axis=1)
     for k in range(9):
-        ax = axes[6 + k]
-        i, j = sp.PLANE[ax]
-        c, s, qd, qdd = cL[k], sL[k], qdL[k], qddL[k]
-        pk = lp.offset[k]
-        if pk is not None:
-            la += sp.cross(ldw, pk)
-            la += sp.cross(lw, sp.cross(lw, pk))
-            lpos += sp.matvec(lrot, pk)
-        sp.rotate_in_place(lw, ax, c, s, transpose=True)
-        sp.rotate_in_place(ldw, ax, c, s, transpose=True)
-        ldw[i] += lw[j] * qd  # + (Rᵀω) × q̇ ẑ
-        ldw[j] -= lw[i] * qd
-        ldw[ax] += qdd
-        lw[ax] += qd
-        sp.rotate_in_place(la, ax, c, s, transpose=True)
-        sp.rotate_columns_in_place(lrot, ax, c, s)
+        _out_step(lx, lpos, axes[6 + k], cL[k], sL[k], qdL[k], qddL[k], lp.offset[k])
         if k % 3 == 2:
             bodies = slice(1 + k // 3, 7, 3)  # left, right of this segment (BODIES order)
-            data.omega[:, bodies, sl], data.domega[:, bodies, sl], data.accel[:, bodies, sl] = lw, ldw, la
-            data.rot[:, :, bodies, sl], data.pos[:, bodies, sl] = lrot, lpos
+            data.omega[:, bodies, sl], data.domega[:, bodies, sl] = lx[:, 0], lx[:, 1]
+            data.accel[:, bodies, sl] = lx[:, 2]
+            data.rot[:, :, bodies, sl], data.pos[:, bodies, sl] = lx[:, 3:6].transpose(1, 0, 2, 3), lpos
     bl = _block_loads(loads, sl)
     if lab_loads:
         _add_lab_loads(model, data, lab_loads, bl, sl, m)
 
     # ---------------------------------------------------------------- inward: both legs
-    f = np.zeros((3, 2, m))
-    mom = np.zeros((3, 2, m))
+    # y (3, 2, 2, m): y[:, 0] = f, y[:, 1] = n of the current link, per side.
+    y = np.zeros((3, 2, 2, m))
+    f, mom = y[:, 0], y[:, 1]
     for k in range(8, -1, -1):
         if k < 8:  # the child link k + 1: R f_{k+1}, R n_{k+1} + P_{k+1} × R f_{k+1}
-            axc = axes[6 + k + 1]
-            sp.rotate_in_place(f, axc, cL[k + 1], sL[k + 1], transpose=False)
-            sp.rotate_in_place(mom, axc, cL[k + 1], sL[k + 1], transpose=False)
+            sp.rotate_in_place(y, axes[6 + k + 1], cL[k + 1], sL[k + 1], transpose=False)
             pc = lp.offset[k + 1]
             if pc is not None:
                 mom += sp.cross(pc, f)
@@ -254,13 +223,12 @@ def _rnea_block(
         data.tau_cm[15 + k, sl] = mom[ax, 1]
 
     # ---------------------------------------------------------------- inward: root J6..J1
-    sp.rotate_in_place(f, axes[6], cL[0], sL[0], transpose=False)
-    sp.rotate_in_place(mom, axes[6], cL[0], sL[0], transpose=False)
+    sp.rotate_in_place(y, axes[6], cL[0], sL[0], transpose=False)
     p0 = lp.offset[0]
     if p0 is not None:
         mom += sp.cross(p0, f)
-    fr: np.ndarray = f.sum(axis=1)
-    nr: np.ndarray = mom.sum(axis=1)
+    yr = y.sum(axis=2)  # (3, 2, m): the two hips' loads on the upper body
+    fr, nr = yr[:, 0], yr[:, 1]
     b5 = model.body_dof["upper_body"]
     if model.mass[b5] or np.any(model.inertia[b5]):
         fb, nb = _body_wrench(model.mass[b5], model.com[b5][:, None], model.inertia[b5][:, :, None], w, dw, a)
@@ -274,8 +242,7 @@ def _rnea_block(
         if j < 5:  # child j + 1 (the root links 0..4 are massless)
             axc = axes[j + 1]
             if types[j + 1] == "revolute":
-                sp.rotate_in_place(fr, axc, cq[j - 2], sq[j - 2], transpose=False)
-                sp.rotate_in_place(nr, axc, cq[j - 2], sq[j - 2], transpose=False)
+                sp.rotate_in_place(yr, axc, cq[j - 2], sq[j - 2], transpose=False)
             pc = p_full[j + 1]
             if pc is not None:
                 nr += sp.cross(pc, fr)
@@ -287,23 +254,23 @@ def _rnea_block(
     data.n_lab[..., sl] = sp.matvec(r, data.n_local[..., sl])
 
 
-def _revolute_out(
-    ax: int, c: np.ndarray, s: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: sp.Vec, dw: sp.Vec,
-    a: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One revolute step outward (the offset terms already added to ``a``)."""
-    wr = sp.to_child(ax, c, s, w)
-    dwn = sp.add(sp.to_child(ax, c, s, dw), sp.cross_axis(wr, ax, qd))
-    shape = np.broadcast_shapes(c.shape, a.shape[1:])
-    if wr is None:
-        wr = np.zeros((3, *shape))
-    if dwn is None:
-        dwn = np.zeros((3, *shape))
-    wr[ax] += qd
-    dwn[ax] += qdd
-    an = sp.to_child(ax, c, s, a)
-    assert an is not None
-    return wr, dwn, an
+def _out_step(
+    x: np.ndarray, pos: np.ndarray, ax: int, c: np.ndarray, s: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+    p: np.ndarray | None,
+) -> None:
+    """One revolute dof outward, in place on the stacked state x (3, 6, *batch) and the origin
+    pos (3, *batch) lab: the offset P (parent frame), then Rot(ax, θ)ᵀ, then the joint's rates."""
+    w, dw, a = x[:, 0], x[:, 1], x[:, 2]
+    if p is not None:
+        a += sp.cross(dw, p)
+        a += sp.cross(w, sp.cross(w, p))
+        pos += x[0, 3:6] * p[0] + x[1, 3:6] * p[1] + x[2, 3:6] * p[2]
+    sp.rotate_in_place(x, ax, c, s, transpose=True)
+    i, j = sp.PLANE[ax]
+    dw[i] += w[j] * qd  # + (Rᵀω) × q̇ ẑ
+    dw[j] -= w[i] * qd
+    dw[ax] += qdd
+    w[ax] += qd
 
 
 def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict:

@@ -289,7 +289,9 @@ def newton_euler_bottom_up(seg, p, ground, gravity):
     return out
 
 
-def test_chain_equals_independent_bottom_up_newton_euler(model):
+@pytest.mark.parametrize("asym", [True, False], ids=["full-inertia", "principal-inertia"])
+def test_chain_equals_independent_bottom_up_newton_euler(asym):
+    model = build_model(params(asym=asym), OFFSETS)
     n = rnea_mod.BLOCK + 137  # crosses a block boundary
     t = np.linspace(0.0, 3.0, n)
     q, qd, qdd = _motion(t)
@@ -303,7 +305,7 @@ def test_chain_equals_independent_bottom_up_newton_euler(model):
         ground[side] = (force, point, free)
         f_ext_lab[f"{side}_foot"] = (force, point, free)
     gravity = np.array([0.0, 0.0, -G])
-    ref = newton_euler_bottom_up(seg, params(), ground, gravity)
+    ref = newton_euler_bottom_up(seg, params(asym=asym), ground, gravity)
     data = ChainData(model, n)
     tau = rnea(model, data, q, qd, qdd, f_ext_lab=f_ext_lab)
     # Poses of the forward kinematics.
