@@ -57,7 +57,8 @@ def _body_wrench(
     if inertia.ndim == dw.ndim:  # principal axes: the diagonal only
         moment = inertia * dw + sp.cross(w, inertia * w) + sp.cross(c, force)
     else:
-        moment = sp.inertia_times(inertia, dw) + sp.cross(w, sp.inertia_times(inertia, w)) + sp.cross(c, force)
+        i_w = sp.inertia_times(inertia, w)
+        moment = sp.inertia_times(inertia, dw) + sp.cross(w, i_w) + sp.cross(c, force)
     return force, moment
 
 
