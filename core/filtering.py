@@ -382,7 +382,7 @@ def _fit_spline(
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
         # costs ~lam*eps relative. Refine with residuals whose penalty part keeps its digits (see
         # _penalty_product); each step gains the factor's lam*eps again.
-        for _ in range(2):
+        for _ in range(1 if lam < 1e9 else 2):  # error after k steps ~ (lam * 1e-15)^(k+1)
             res = rhs - B.T @ (wf[:, None] * (B @ c)) - lam * _penalty_product(c)
             c = c + cho_solve_banded(factor, res, check_finite=False)
     return q, c
