@@ -106,19 +106,22 @@ def rnea(
     n = data.n_frames
     if data.nq != model.nq:
         raise ParameterError("data", "workspace was built for another model")
-    qT = np.ascontiguousarray(_frames_array("q", q, n, model.nq).T)
-    qdT = np.ascontiguousarray(_frames_array("qd", qd, n, model.nq).T)
-    qddT = np.ascontiguousarray(_frames_array("qdd", qdd, n, model.nq).T)
+    q = _frames_array("q", q, n, model.nq)
+    qd = _frames_array("qd", qd, n, model.nq)
+    qdd = _frames_array("qdd", qdd, n, model.nq)
     loads = _collect_loads(model, f_ext, n)
     g = np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ParameterError("gravity", "must be a finite (3,) vector in m/s²")
 
     lab_loads = _check_lab_loads(model, f_ext_lab, n)
+    tau = np.empty((n, model.nq))
     for b0 in range(0, n, BLOCK):
         sl = slice(b0, min(n, b0 + BLOCK))
-        _rnea_block(model, data, sl, qT[:, sl], qdT[:, sl], qddT[:, sl], loads, lab_loads, g)
-    return data.tau_cm.T.copy()
+        q_b, qd_b, qdd_b = (np.ascontiguousarray(x[sl].T) for x in (q, qd, qdd))  # (nq, m)
+        _rnea_block(model, data, sl, q_b, qd_b, qdd_b, loads, lab_loads, g)
+        tau[sl] = data.tau_cm[:, sl].T
+    return tau
 
 
 BLOCK = 4096
