@@ -2,6 +2,7 @@
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from core.filtering import (
     spline_p,
     valid_mask,
 )
+from core.io.c3d import read_c3d
 
 METHODS: tuple[Method, ...] = ("spline", "butterworth", "none")
 
@@ -378,3 +380,38 @@ def test_penalty_product_equals_assembled_gram() -> None:
         G[k : k + 6, k : k + 6] += E
     np.testing.assert_allclose(_penalty_product(c), G @ c, rtol=0, atol=1e-13)
     assert np.abs(G @ (np.arange(L + 4.0) ** 2)).max() < 1e-10  # quadratics: the null space
+
+
+# --- real data: BTS.c3d has 30 marker gaps of 1-8 frames ----------------------------------------------
+
+C3D = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "c3d"
+
+
+def _spans(finite: np.ndarray) -> np.ndarray:
+    """True from each channel's first to its last finite sample."""
+    out = np.zeros_like(finite)
+    flat, fo = finite.reshape(finite.shape[0], -1), out.reshape(finite.shape[0], -1)
+    for j in range(flat.shape[1]):
+        idx = np.flatnonzero(flat[:, j])
+        if idx.size:
+            fo[idx[0] : idx[-1] + 1, j] = True
+    return out
+
+
+def test_real_marker_gaps_bts() -> None:
+    trial = read_c3d(C3D / "BTS.c3d", plate_filter=FilterSpec(method="none"))
+    pos, fs = trial.markers.positions, trial.markers.rate_hz
+    finite = np.isfinite(pos)
+    assert (_spans(finite) & ~finite).sum() > 100  # the file really has interior gaps
+    xs, d, dd = smooth_derivatives(pos, fs)
+    # every interior gap is <= 8 frames: all bridged, nothing outside a marker's span invented
+    np.testing.assert_array_equal(np.isfinite(xs), _spans(finite))
+    np.testing.assert_array_equal(np.isfinite(dd), _spans(finite))
+    # bridged walking markers stay physical (a bad fill shows up as a jump)
+    assert np.nanmax(np.linalg.norm(d, axis=-1)) < 10.0  # m/s
+    assert np.nanmax(np.linalg.norm(dd, axis=-1)) < 200.0  # m/s^2
+    # a stricter gap rule leaves the 5-, 6- and 8-frame gaps empty and flags those frames
+    strict = FilterSpec(max_gap_frames=4)
+    y = lowpass(pos, fs, strict)
+    assert (_spans(finite) & ~np.isfinite(y)).sum() >= 5 + 5 + 6 + 8
+    np.testing.assert_array_equal(valid_mask(pos, strict), np.isfinite(y).all(axis=(1, 2)))
