@@ -38,8 +38,9 @@ Gaps (all methods): x is cut into segments at leading/trailing NaN and at interi
 than ``max_gap_frames``; each segment is processed on its own, so no output depends on data across a
 long gap. Interior runs of <= max_gap_frames NaN are bridged by the spline (zero weight; for
 "butterworth" the smoothing spline at the same cutoff fills them before filtering; for "none" the
-interpolating spline). Samples in long gaps, outside the first/last valid sample and in segments with
-fewer than 3 valid samples stay NaN. :func:`valid_mask` gives the frames with a value in every channel.
+interpolating spline). Samples in long gaps, outside the first/last valid sample, in segments with
+fewer than 3 valid samples and (Butterworth) in segments no longer than the filter's edge padding stay
+NaN. :func:`valid_mask` gives the frames with a value in every channel.
 """
 
 from __future__ import annotations
@@ -86,7 +87,12 @@ class FilterSpec:
         if self.method not in _METHODS:
             raise ParameterError("method", f"must be one of {', '.join(_METHODS)}, got {self.method!r}")
         c = self.cutoff_hz
-        if isinstance(c, bool) or not isinstance(c, int | float) or not np.isfinite(c) or c <= 0:
+        if (
+            isinstance(c, bool)
+            or not isinstance(c, int | float | np.integer | np.floating)
+            or not np.isfinite(c)
+            or c <= 0
+        ):
             raise ParameterError("cutoff_hz", f"must be a finite frequency > 0 Hz, got {c!r}")
         o = self.butterworth_order
         if isinstance(o, bool) or not isinstance(o, int | np.integer) or not 1 <= o <= 10:
@@ -156,7 +162,7 @@ def valid_mask(x: ArrayLike, spec: FilterSpec | None = None) -> NDArray[np.bool_
     out = np.ones(n, dtype=bool)
     for pattern in _unique_patterns(finite):
         covered = np.zeros(n, dtype=bool)
-        for lo, hi in _segments(pattern, spec.max_gap_frames):
+        for lo, hi in _segments(pattern, spec):
             covered[lo:hi] = True
         out &= covered
     return out
@@ -188,19 +194,29 @@ def _check_rate(rate_hz: float, cutoff_hz: float) -> None:
         )
 
 
-def _segments(finite: NDArray[np.bool_], max_gap: int) -> list[tuple[int, int]]:
-    """[lo, hi) index ranges that start and end on a valid sample, cut at NaN runs > max_gap."""
+def _segments(finite: NDArray[np.bool_], spec: FilterSpec) -> list[tuple[int, int]]:
+    """[lo, hi) index ranges that start and end on a valid sample, cut at NaN runs > max_gap_frames.
+
+    Kept only with >= 3 valid samples and, for the Butterworth, more samples than its edge padding
+    (shorter pieces would be all transient).
+    """
     idx = np.flatnonzero(finite)
     if idx.size == 0:
         return []
-    breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap)
+    breaks = np.flatnonzero(np.diff(idx) - 1 > spec.max_gap_frames)
     starts = np.r_[idx[0], idx[breaks + 1]]
     stops = np.r_[idx[breaks], idx[-1]] + 1
+    min_len = _butterworth_padlen(spec.butterworth_order) + 1 if spec.method == "butterworth" else 0
     out = []
     for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
-        if np.count_nonzero(finite[lo:hi]) >= _MIN_VALID:
+        if hi - lo >= min_len and np.count_nonzero(finite[lo:hi]) >= _MIN_VALID:
             out.append((lo, hi))
     return out
+
+
+def _butterworth_padlen(order: int) -> int:
+    """sosfiltfilt's default odd-extension length for a lowpass of this order."""
+    return 3 * (2 * ((order + 1) // 2) + 1)
 
 
 def _unique_patterns(finite: NDArray[np.bool_]) -> list[NDArray[np.bool_]]:
@@ -232,7 +248,7 @@ def _run(
     for cols in _group_columns(finite).values():
         pattern = finite[:, cols[0]]
         sel: slice | list[int] = slice(None) if len(cols) == y.shape[1] else cols  # views when possible
-        for lo, hi in _segments(pattern, spec.max_gap_frames):
+        for lo, hi in _segments(pattern, spec):
             res = _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)
             for o, r in zip(out, res, strict=True):
                 o[lo:hi, sel] = r
@@ -304,9 +320,7 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
 
 def _butterworth(y: FloatArray, fc_over_fs: float, order: int) -> FloatArray:
     sos = butter(order, 2.0 * fc_over_fs, btype="low", output="sos")
-    n = y.shape[0]
-    padlen = min(3 * (2 * len(sos) + 1), n - 1)
-    return np.asarray(sosfiltfilt(sos, y, axis=0, padlen=padlen), dtype=np.float64)
+    return np.asarray(sosfiltfilt(sos, y, axis=0, padlen=_butterworth_padlen(order)), dtype=np.float64)
 
 
 # --- quintic smoothing spline --------------------------------------------------------------------------

@@ -415,3 +415,15 @@ def test_real_marker_gaps_bts() -> None:
     y = lowpass(pos, fs, strict)
     assert (_spans(finite) & ~np.isfinite(y)).sum() >= 5 + 5 + 6 + 8
     np.testing.assert_array_equal(valid_mask(pos, strict), np.isfinite(y).all(axis=(1, 2)))
+
+
+def test_butterworth_drops_segments_shorter_than_its_padding() -> None:
+    """A 4th-order Butterworth pads 15 samples per end: a 12-sample island would be all transient."""
+    x = np.full(200, np.nan)
+    x[10:22] = np.linspace(0.0, 1.0, 12)  # island, then a long gap
+    x[60:190] = np.sin(np.linspace(0.0, 3.0, 130))
+    bw = FilterSpec(method="butterworth")
+    y = lowpass(x, 100.0, bw)
+    assert np.isnan(y[10:22]).all() and np.isfinite(y[60:190]).all()
+    assert not valid_mask(x, bw)[10:22].any() and valid_mask(x, bw)[60:190].all()
+    assert np.isfinite(lowpass(x, 100.0, FilterSpec())[10:22]).all()  # the spline keeps it
