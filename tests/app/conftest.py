@@ -33,31 +33,41 @@ def c3d(name: str) -> bytes:
 
 
 @pytest.fixture(scope="session")
-def _pg_admin() -> Iterator[Any]:
+def _pg_database() -> Iterator[str]:
+    """One fresh PostgreSQL database for the test session (dropped after); a schema per test."""
     assert PG_URL
-    engine = create_engine(PG_URL, isolation_level="AUTOCOMMIT")
-    created: list[str] = []
-    yield engine, created
-    with engine.connect() as conn:
-        for name in created:
+    admin = create_engine(PG_URL, isolation_level="AUTOCOMMIT")
+    name = f"gaitid_test_{uuid.uuid4().hex[:12]}"
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    try:
+        yield make_url(PG_URL).set(database=name).render_as_string(hide_password=False)
+    finally:
+        with admin.connect() as conn:
             conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    engine.dispose()
+        admin.dispose()
 
 
 @pytest.fixture(params=BACKENDS)
-def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
-    """A fresh database at the migrations' head."""
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """A fresh database at the migrations' head (SQLite file, or a PostgreSQL schema)."""
     if request.param == "sqlite":
         url = f"sqlite:///{tmp_path / 'gaitid.sqlite3'}"
-    else:
-        engine, created = request.getfixturevalue("_pg_admin")
-        name = f"gaitid_test_{uuid.uuid4().hex[:12]}"
-        with engine.connect() as conn:
-            conn.execute(text(f'CREATE DATABASE "{name}"'))
-        created.append(name)
-        url = make_url(PG_URL).set(database=name).render_as_string(hide_password=False)
+        upgrade(url)
+        yield url
+        return
+    base = request.getfixturevalue("_pg_database")
+    schema = f"t_{uuid.uuid4().hex[:12]}"
+    engine = create_engine(base, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'CREATE SCHEMA "{schema}"'))
+    url = make_url(base).update_query_dict({"options": f"-csearch_path={schema}"}).render_as_string(
+        hide_password=False)
     upgrade(url)
-    return url
+    yield url
+    with engine.connect() as conn:
+        conn.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+    engine.dispose()
 
 
 @pytest.fixture
