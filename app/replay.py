@@ -132,7 +132,7 @@ def make_recording(
             )
             # A view from the subject's right and a little ahead, looking at the walkway centre.
             server.initial_camera.look_at = (float(centre[0]), float(centre[1]), 0.8)
-            distance = max(3.0, 1.2 * float(extent[0]))
+            distance = max(2.2, 0.75 * float(extent[0]))
             server.initial_camera.position = (
                 float(centre[0]) + 0.35 * distance,
                 float(centre[1]) - distance,

@@ -14,7 +14,7 @@ import viser
 from fastapi import APIRouter
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
-from app.deps import CurrentUser, SessionDep
+from app.deps import CurrentUser, SessionDep, SettingsDep
 from app.errors import NotFound
 from app.web import recordings
 from app.web.csp import PAGE_CSP, viser_csp
@@ -97,12 +97,12 @@ def viser_client() -> FileResponse:
 
 
 @router.get("/api/v1/trials/{trial_id}/replay", include_in_schema=True, tags=["trials"])
-def trial_replay(trial_id: int, user: CurrentUser, db: SessionDep) -> Response:
+def trial_replay(trial_id: int, user: CurrentUser, db: SessionDep, settings: SettingsDep) -> Response:
     """The trial's 3D recording (`.viser`, made by the analysis job) for viser's client.
 
     404 if the trial is not in the caller's lab, 409 `not_ready` while its job has not finished.
     """
-    data = recordings.load(db, user, trial_id)
+    data = recordings.load(db, user, settings, trial_id)
     return Response(
         data,
         media_type="application/octet-stream",

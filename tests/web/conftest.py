@@ -18,9 +18,16 @@ SHARED_C3D = ROOT.parent / "shared" / "data" / "c3d"
 SCREENSHOTS = ROOT / "test-output" / "web"
 CHROMIUM = os.environ.get("GAITID_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-gl=swiftshader",
+    "--enable-unsafe-swiftshader",
 ]
 EMAIL, PASSWORD, LAB = "clinician@example.org", "correct horse battery staple", "Gait lab A"
 

@@ -18,7 +18,8 @@ def test_login_page_and_session(page, live_server):
     page.get_by_text(live_server.email).wait_for()
     shot(page, "dashboard-empty")
     # the wrong password's 401 is the one expected failed request
-    errors = [m for m in page.console_log if m.startswith(("error", "pageerror")) and "status of 401" not in m]
+    errors = [m for m in page.console_log if m.startswith(("error", "pageerror"))]
+    errors = [m for m in errors if "status of 401" not in m]
     assert errors == []
 
 

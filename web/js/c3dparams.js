@@ -77,32 +77,37 @@ export function parseC3DParameters(buffer) {
   return groups;
 }
 
+// The same names and unit rule as the server's reader (core/io/c3d.py `_subject`): keys compared
+// without spaces/underscores, lower case; zeros are unknown; a length above 3 is in mm.
 const FIELDS = [
-  ["mass_kg", ["BODYMASS", "WEIGHT", "MASS"], "kg"],
-  ["height_m", ["HEIGHT"], "len"],
-  ["leg_length_left_m", ["LEFTLEGLENGTH"], "len"],
-  ["leg_length_right_m", ["RIGHTLEGLENGTH"], "len"],
-  ["knee_width_left_m", ["LEFTKNEEWIDTH"], "width"],
-  ["knee_width_right_m", ["RIGHTKNEEWIDTH"], "width"],
-  ["ankle_width_left_m", ["LEFTANKLEWIDTH"], "width"],
-  ["ankle_width_right_m", ["RIGHTANKLEWIDTH"], "width"],
-  ["inter_asis_m", ["INTERASISDISTANCE", "INTERASISDIST"], "width"],
-  ["marker_diameter_m", ["MARKERDIAMETER"], "width"],
+  ["mass_kg", ["bodymass", "weight", "mass"], false],
+  ["height_m", ["height", "bodyheight"], true],
+  ["leg_length_left_m", ["lleglength", "leglengthleft"], true],
+  ["leg_length_right_m", ["rleglength", "leglengthright"], true],
+  ["knee_width_left_m", ["lkneewidth", "kneewidthleft"], true],
+  ["knee_width_right_m", ["rkneewidth", "kneewidthright"], true],
+  ["ankle_width_left_m", ["lanklewidth", "anklewidthleft"], true],
+  ["ankle_width_right_m", ["ranklewidth", "anklewidthright"], true],
+  ["inter_asis_m", ["interasisdistance", "interasis", "asisdistance"], true],
+  ["marker_diameter_m", ["markerdiameter"], true],
 ];
 
-/** Anthropometrics in SI from PROCESSING (and SUBJECTS), or {} if absent. Lengths stored in mm
- *  (Vicon) are recognised by magnitude (a height above 3 is mm; a width above 0.5 is mm). */
+/** Anthropometrics in SI from PROCESSING (over SUBJECTS), or {} if absent. */
 export function anthropometrics(groups) {
-  const src = Object.assign({}, groups.SUBJECTS || {}, groups.PROCESSING || {});
+  const found = {};
+  for (const g of ["SUBJECTS", "PROCESSING"]) {
+    for (const [key, value] of Object.entries(groups[g] || {})) {
+      const v = Array.isArray(value) ? value[0] : value;
+      if (typeof v === "number" && Number.isFinite(v)) found[key.replace(/[ _]/g, "").toLowerCase()] = v;
+    }
+  }
   const out = {};
-  for (const [field, keys, kind] of FIELDS) {
-    let v;
-    for (const k of keys) if (typeof src[k] === "number" || Array.isArray(src[k])) { v = src[k]; break; }
-    if (Array.isArray(v)) v = v[0];
-    if (typeof v !== "number" || !Number.isFinite(v) || v <= 0) continue;
-    if (kind === "len" && v > 3) v /= 1000;
-    if (kind === "width" && v > 0.5) v /= 1000;
-    out[field] = Math.round(v * 100000) / 100000;
+  for (const [field, keys, isLength] of FIELDS) {
+    let v = null;
+    for (const k of keys) if (found[k] != null && found[k] !== 0) { v = found[k]; break; }
+    if (v == null || v <= 0) continue;
+    if (isLength && v > 3) v /= 1000;
+    out[field] = Math.round(v * 1e6) / 1e6;
   }
   return out;
 }

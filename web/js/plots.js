@@ -26,9 +26,8 @@ export const KINDS = {
 
 export function yTitle(kind, joint, plane) {
   const k = KINDS[kind];
-  const cap = joint[0].toUpperCase() + joint.slice(1);
   const sign = k.sign ? ` (${k.sign[plane][joint]})` : " (generation +)";
-  return `${cap}${k.sign ? " " + plane : ""}, ${k.unit}${sign}`;
+  return `${k.unit}${sign}`;
 }
 
 /** Column `c` of a (101, 3) curve, or the curve itself if 1-D; nulls kept (gaps). */

@@ -89,7 +89,7 @@ function notes() {
     const n = s && s.cycle_mean ? s.cycle_mean.n_cycles : 0;
     counts.push(`${side}: ${n} cycle${n === 1 ? "" : "s"}`);
     if (!n) items.push(`No complete gait cycle on the ${side} side (two foot strikes of that foot are needed), so its curves are not shown.`);
-    else if (s.cycles.some((c) => !c.valid)) items.push(`Some ${side} cycles include frames where the foot was not on one plate alone; moments there are not valid and are left blank.`);
+    else if (s.cycles.some((c) => !c.valid)) items.push(`Some ${side} cycles include frames where the foot was not on one plate alone: the moments of those frames are not trustworthy (they are excluded from comparisons).`);
   }
   $("cycles").textContent = counts.join(", ");
   $("notes").replaceChildren(...items.map((t) => el("p", { class: "notice", text: t })));
