@@ -152,10 +152,12 @@ def valid_mask(x: ArrayLike, spec: FilterSpec | None = None) -> NDArray[np.bool_
     """``(n,)`` bool: True where every channel of ``x`` (``(n, ...)``) is measured or bridgeable.
 
     False on frames in a gap longer than ``max_gap_frames``, before the first / after the last valid
-    sample, or in a segment with fewer than 3 valid samples — exactly the frames where
-    :func:`lowpass` returns NaN in some channel.
+    sample, or in a segment too short to filter (< 3 valid samples; Butterworth: not longer than its
+    edge padding) — exactly the frames where :func:`lowpass` returns NaN in some channel.
     """
     spec = spec or FilterSpec()
+    if not isinstance(spec, FilterSpec):
+        raise ParameterError("spec", f"must be a FilterSpec, got {type(spec).__name__}")
     a = _as_array(x)
     n = a.shape[0]
     finite = np.isfinite(a.reshape(n, int(np.prod(a.shape[1:], dtype=np.int64))))
