@@ -34,8 +34,8 @@ def _model():
     return build_model(inertias, offsets)
 
 
-def bench(n_frames: int, repeats: int) -> float:
-    """Median seconds of one call at n_frames."""
+def bench(n_frames: int, repeats: int) -> tuple[float, float]:
+    """Median wall-clock and median process-CPU seconds of one call at n_frames."""
     model = _model()
     rng = np.random.default_rng(0)
     t = np.arange(n_frames) / 120.0
@@ -47,12 +47,13 @@ def bench(n_frames: int, repeats: int) -> float:
              for s in ("left", "right")}
     data = ChainData(model, n_frames)
     rnea(model, data, q, qd, qdd, f_ext)  # warm-up
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rnea(model, data, q, qd, qdd, f_ext)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def main() -> None:
@@ -61,9 +62,12 @@ def main() -> None:
     args = ap.parse_args()
     cpu = platform.processor() or platform.machine()
     print(f"machine: {cpu}, {os.cpu_count()} CPUs, numpy {np.__version__}")
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("frames/s of one call = both legs + root (24 dofs); median of", args.repeats, "runs")
     for n in (1_200, 120_000):
-        s = bench(n, args.repeats)
-        print(f"{n:>8} frames: {s * 1e3:8.2f} ms/call  {n / s:>12,.0f} frames/s (both legs + root per call)")
+        wall, cpu = bench(n, args.repeats)
+        print(f"{n:>8} frames: wall {wall * 1e3:8.2f} ms = {n / wall:>10,.0f} frames/s;"
+              f"  CPU {cpu * 1e3:8.2f} ms = {n / cpu:>10,.0f} frames/s")
 
 
 if __name__ == "__main__":
