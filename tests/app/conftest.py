@@ -61,8 +61,11 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str
     engine = create_engine(base, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
         conn.execute(text(f'CREATE SCHEMA "{schema}"'))
-    url = make_url(base).update_query_dict({"options": f"-csearch_path={schema}"}).render_as_string(
-        hide_password=False)
+    url = (
+        make_url(base)
+        .update_query_dict({"options": f"-csearch_path={schema}"})
+        .render_as_string(hide_password=False)
+    )
     upgrade(url)
     yield url
     with engine.connect() as conn:
@@ -74,8 +77,12 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str
 def make_settings(database_url: str, tmp_path: Path) -> Callable[..., Settings]:
     def _make(**overrides: Any) -> Settings:
         values: dict[str, Any] = {
-            "database_url": database_url, "data_dir": tmp_path, "workers": 1, "lease_seconds": 5.0,
-            "poll_interval_seconds": 0.05, "job_plugins": ["tests.app.plugin_handlers"],
+            "database_url": database_url,
+            "data_dir": tmp_path,
+            "workers": 1,
+            "lease_seconds": 5.0,
+            "poll_interval_seconds": 0.05,
+            "job_plugins": ["tests.app.plugin_handlers"],
         }
         values.update(overrides)
         return Settings(**values)
@@ -128,10 +135,20 @@ def account(make_account: Callable[..., Account]) -> Account:
     return make_account("lab-a")
 
 
-def make_session(client: TestClient, acc: Account, *, mass_kg: float = 70.0, height_m: float = 1.75,
-                 label: str = "baseline", params: dict[str, Any] | None = None) -> tuple[int, int]:
-    r = client.post("/api/v1/subjects", json={"name": "Subject A", "mass_kg": mass_kg, "height_m": height_m},
-                    headers=acc.headers)
+def make_session(
+    client: TestClient,
+    acc: Account,
+    *,
+    mass_kg: float = 70.0,
+    height_m: float = 1.75,
+    label: str = "baseline",
+    params: dict[str, Any] | None = None,
+) -> tuple[int, int]:
+    r = client.post(
+        "/api/v1/subjects",
+        json={"name": "Subject A", "mass_kg": mass_kg, "height_m": height_m},
+        headers=acc.headers,
+    )
     assert r.status_code == 201, r.text
     sid = r.json()["id"]
     body: dict[str, Any] = {"label": label}
@@ -142,8 +159,9 @@ def make_session(client: TestClient, acc: Account, *, mass_kg: float = 70.0, hei
     return sid, r.json()["id"]
 
 
-def upload(client: TestClient, acc: Account, session_id: int, data: bytes, name: str = "trial.c3d",
-           **fields: str) -> Any:
+def upload(
+    client: TestClient, acc: Account, session_id: int, data: bytes, name: str = "trial.c3d", **fields: str
+) -> Any:
     files = {"file": (name, data, "application/octet-stream")}
     if "static" in fields:
         files["static"] = ("static.c3d", fields.pop("static"), "application/octet-stream")  # type: ignore[arg-type]

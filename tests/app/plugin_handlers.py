@@ -24,11 +24,17 @@ def store(ctx: JobContext) -> int | None:
     existing = results_repo.get_by_hash(ctx.db, ctx.job.trial_id, HASH)
     if existing is not None:
         return existing.id
-    row = results_repo.add(ctx.db, Result(
-        lab_id=ctx.job.lab_id, trial_id=ctx.job.trial_id, params_hash=HASH,
-        result_gz=codec.encode_json({"schema": "test", "job": ctx.job.id}), provenance={"job_id": ctx.job.id},
-        compute_seconds=0.0,
-    ))
+    row = results_repo.add(
+        ctx.db,
+        Result(
+            lab_id=ctx.job.lab_id,
+            trial_id=ctx.job.trial_id,
+            params_hash=HASH,
+            result_gz=codec.encode_json({"schema": "test", "job": ctx.job.id}),
+            provenance={"job_id": ctx.job.id},
+            compute_seconds=0.0,
+        ),
+    )
     return row.id
 
 

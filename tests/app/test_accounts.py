@@ -34,6 +34,7 @@ def test_no_wrong_and_revoked_tokens_are_401(client: TestClient, account: Accoun
     assert bad.status_code == 401 and bad.json()["error"] == "unauthorized"
     assert client.get("/api/v1/subjects", headers=account.headers).status_code == 200
     from app.auth import service
+
     with client.app.state.sessionmaker() as db:  # type: ignore[attr-defined]
         service.revoke(db, secret=account.token)
         db.commit()
@@ -56,6 +57,7 @@ def test_browser_session_cookie(client: TestClient, account: Account) -> None:
 def test_token_last_used_is_recorded(client: TestClient, account: Account) -> None:
     from app.auth.repository import get_token_by_hash
     from app.auth.security import token_hash
+
     client.get("/api/v1/subjects", headers=account.headers)
     with client.app.state.sessionmaker() as db:  # type: ignore[attr-defined]
         token = get_token_by_hash(db, token_hash(account.token))
@@ -65,13 +67,28 @@ def test_token_last_used_is_recorded(client: TestClient, account: Account) -> No
 
 def _gaitid(database_url: str, *args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "GAITID_DATABASE_URL": database_url}
-    return subprocess.run([sys.executable, "-m", "app.cli", *args], input=stdin, capture_output=True, text=True,
-                          env=env, cwd=REPO, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "app.cli", *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+        timeout=60,
+    )
 
 
 def test_cli_users_and_tokens(database_url: str, client: TestClient) -> None:
-    p = _gaitid(database_url, "users", "create", "doc@clinic.example", "--lab", "Clinic", "--password-stdin",
-                stdin="s3cret pass\n")
+    p = _gaitid(
+        database_url,
+        "users",
+        "create",
+        "doc@clinic.example",
+        "--lab",
+        "Clinic",
+        "--password-stdin",
+        stdin="s3cret pass\n",
+    )
     assert p.returncode == 0, p.stderr
     token = p.stdout.strip().splitlines()[-1]
     assert token.startswith("gid_")

@@ -32,11 +32,17 @@ def _trial(client: TestClient, acc: Account) -> int:
     return int(r.json()["trial_id"])
 
 
-def _add_jobs(settings: Settings, lab_trial: tuple[int, int], kind: str, n: int, max_attempts: int = 3) -> list[int]:
+def _add_jobs(
+    settings: Settings, lab_trial: tuple[int, int], kind: str, n: int, max_attempts: int = 3
+) -> list[int]:
     engine = make_engine(settings.resolved_database_url)
     with make_sessionmaker(engine)() as db:
-        ids = [jobs_repo.add(db, lab_id=lab_trial[0], kind=kind, trial_id=lab_trial[1],
-                             max_attempts=max_attempts).id for _ in range(n)]
+        ids = [
+            jobs_repo.add(
+                db, lab_id=lab_trial[0], kind=kind, trial_id=lab_trial[1], max_attempts=max_attempts
+            ).id
+            for _ in range(n)
+        ]
         db.commit()
     engine.dispose()
     return ids
@@ -54,7 +60,9 @@ def _results(settings: Settings, trial_id: int) -> int:
     return int(n or 0)
 
 
-def test_claim_is_exclusive_and_lease_is_reclaimed(make_settings: Callable[..., Settings], account: Account) -> None:
+def test_claim_is_exclusive_and_lease_is_reclaimed(
+    make_settings: Callable[..., Settings], account: Account
+) -> None:
     settings = make_settings(workers=0, lease_seconds=0.3)
     with TestClient(create_app(settings)) as client:
         trial_id = _trial(client, account)
@@ -76,7 +84,9 @@ def test_claim_is_exclusive_and_lease_is_reclaimed(make_settings: Callable[..., 
     engine.dispose()
 
 
-def test_concurrent_claims_never_share_a_job(make_settings: Callable[..., Settings], account: Account) -> None:
+def test_concurrent_claims_never_share_a_job(
+    make_settings: Callable[..., Settings], account: Account
+) -> None:
     settings = make_settings(workers=0)
     with TestClient(create_app(settings)) as client:
         trial_id = _trial(client, account)
@@ -101,7 +111,9 @@ def test_concurrent_claims_never_share_a_job(make_settings: Callable[..., Settin
     assert sorted(got) == sorted(ids)
 
 
-def test_retries_are_bounded_then_failed_with_reason(client: TestClient, settings: Settings, account: Account) -> None:
+def test_retries_are_bounded_then_failed_with_reason(
+    client: TestClient, settings: Settings, account: Account
+) -> None:
     trial_id = _trial(client, account)
     [job_id] = _add_jobs(settings, (_lab_id(client, account), trial_id), "test_flaky", 1, max_attempts=2)
     client.app.state.queue.enqueue([job_id])  # type: ignore[attr-defined]
@@ -128,7 +140,9 @@ def test_queued_jobs_survive_a_restart(make_settings: Callable[..., Settings], a
     settings = make_settings(workers=0)
     ids = _add_jobs(settings, (lab, trial_id), "test_store", 2)
     with TestClient(create_app(settings)) as client:
-        assert [client.get(f"/api/v1/jobs/{i}", headers=account.headers).json()["status"] for i in ids] == ["queued"] * 2
+        assert [client.get(f"/api/v1/jobs/{i}", headers=account.headers).json()["status"] for i in ids] == [
+            "queued"
+        ] * 2
     # "restart" with the embedded worker: the jobs queued before are picked up
     with TestClient(create_app(make_settings(workers=1))) as client:
         assert [wait_job(client, account, i)["status"] for i in ids] == ["done", "done"]
@@ -140,17 +154,30 @@ def test_worker_killed_mid_job_is_reclaimed(make_settings: Callable[..., Setting
         trial_id = _trial(client, account)
         lab = _lab_id(client, account)
     [job_id] = _add_jobs(settings, (lab, trial_id), "test_store", 1)
-    env = {**os.environ, "GAITID_DATABASE_URL": settings.resolved_database_url, "GAITID_LEASE_SECONDS": "1",
-           "GAITID_JOB_PLUGINS": '["tests.app.plugin_handlers"]', "GAITID_POLL_INTERVAL_SECONDS": "0.05",
-           "GAITID_TEST_HANG_FIRST": "1", "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "worker"], env=env, cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    env = {
+        **os.environ,
+        "GAITID_DATABASE_URL": settings.resolved_database_url,
+        "GAITID_LEASE_SECONDS": "1",
+        "GAITID_JOB_PLUGINS": '["tests.app.plugin_handlers"]',
+        "GAITID_POLL_INTERVAL_SECONDS": "0.05",
+        "GAITID_TEST_HANG_FIRST": "1",
+        "PYTHONPATH": str(REPO),
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "worker"],
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     engine = make_engine(settings.resolved_database_url)
     try:
         deadline = time.monotonic() + 30
         while True:
             with engine.connect() as conn:
-                row = conn.execute(select(Job.status, Job.worker_id, Job.progress).where(Job.id == job_id)).first()
+                row = conn.execute(
+                    select(Job.status, Job.worker_id, Job.progress).where(Job.id == job_id)
+                ).first()
             assert row is not None
             if row.status == "running" and row.progress >= 0.5:
                 break

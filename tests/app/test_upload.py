@@ -12,7 +12,9 @@ from app.settings import Settings
 from tests.app.conftest import Account, c3d, make_session, upload
 
 
-def test_upload_answers_202_with_ids_and_summary(make_settings: Callable[..., Settings], account: Account) -> None:
+def test_upload_answers_202_with_ids_and_summary(
+    make_settings: Callable[..., Settings], account: Account
+) -> None:
     with TestClient(create_app(make_settings(workers=0))) as client:
         _, session_id = make_session(client, account)
         data = c3d("PiGKad_Motion.c3d")
@@ -59,12 +61,16 @@ def test_bad_files_are_422_naming_the_problem(client: TestClient, account: Accou
     r = upload(client, account, session_id, truncated)
     assert r.status_code == 422 and r.json()["error"] == "invalid_c3d", r.text
     r = upload(client, account, session_id, c3d("PiGKad_Motion.c3d"), plates="1=up")
-    assert r.status_code == 422 and r.json()["error"] == "invalid_parameter" and "plates" in r.json()["detail"]
+    assert (
+        r.status_code == 422 and r.json()["error"] == "invalid_parameter" and "plates" in r.json()["detail"]
+    )
     r = upload(client, account, session_id, c3d("PiGKad_Motion.c3d"), plates="7=left")
     assert r.status_code == 422 and "no plate 7" in r.json()["detail"]
     r = upload(client, account, session_id, c3d("PiGKad_Motion.c3d"), label_map="[1, 2]")
     assert r.status_code == 422 and "label_map" in r.json()["detail"]
-    r = client.post(f"/api/v1/sessions/{session_id}/trials", data={"plates": "1=left"}, headers=account.headers)
+    r = client.post(
+        f"/api/v1/sessions/{session_id}/trials", data={"plates": "1=left"}, headers=account.headers
+    )
     assert r.status_code == 422
     # nothing was stored by the failed uploads
     assert client.get(f"/api/v1/sessions/{session_id}/trials", headers=account.headers).json() == []
@@ -81,14 +87,17 @@ def test_upload_limit_is_413(make_settings: Callable[..., Settings], account: Ac
         chunks_sent: list[int] = []
 
         def body() -> Iterator[bytes]:
-            boundary = b"--xyz\r\nContent-Disposition: form-data; name=\"file\"; filename=\"a.c3d\"\r\n\r\n"
+            boundary = b'--xyz\r\nContent-Disposition: form-data; name="file"; filename="a.c3d"\r\n\r\n'
             yield boundary
             for _ in range(100):
                 chunks_sent.append(1)
                 yield b"\0" * 10_000
             yield b"\r\n--xyz--\r\n"
 
-        r = client.post(f"/api/v1/sessions/{session_id}/trials", content=body(),
-                        headers={**account.headers, "Content-Type": "multipart/form-data; boundary=xyz"})
+        r = client.post(
+            f"/api/v1/sessions/{session_id}/trials",
+            content=body(),
+            headers={**account.headers, "Content-Type": "multipart/form-data; boundary=xyz"},
+        )
         assert r.status_code == 413, r.text
         assert "Content-Length" not in r.request.headers
