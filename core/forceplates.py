@@ -210,17 +210,39 @@ def plate_wrenches(
     at_analog = lab_wrench(f_loc, m_loc, axes=axes, centre_m=centre, threshold_n=threshold_n)
 
     idx = np.arange(n_frames) * samples_per_frame
-    if at_analog.loaded.any():
-        both = lowpass(np.hstack([f_loc, m_loc]), analog_rate_hz, spec or FilterSpec())
-        f_pt, m_pt = both[idx, 0:3], both[idx, 3:6]
-    else:
-        f_pt, m_pt = f_loc[idx], m_loc[idx]
+    both = filtered_windows(np.hstack([f_loc, m_loc]), at_analog.loaded, analog_rate_hz, spec or FilterSpec())
+    f_pt, m_pt = both[idx, 0:3], both[idx, 3:6]
     # A frame counts as loaded only if the unfiltered force at that instant is above the threshold
     # too: the low-pass spreads the force onto frames before touch-down, where M/F is meaningless.
     at_points = lab_wrench(
         f_pt, m_pt, axes=axes, centre_m=centre, threshold_n=threshold_n, also_loaded=at_analog.loaded[idx]
     )
     return at_analog, at_points
+
+
+FILTER_PAD_S = 0.5  # unloaded signal kept on each side of a contact when filtering
+
+
+def filtered_windows(x: np.ndarray, loaded: np.ndarray, rate_hz: float, spec: FilterSpec) -> np.ndarray:
+    """Low-pass ``x`` (n, k) only around the loaded runs (padded by ``FILTER_PAD_S``); raw elsewhere.
+
+    Equivalent to filtering the whole record where it matters (loaded samples): the filter's impulse
+    response at gait cutoffs has decayed long before the pad ends (tests check < 0.01 N), and the
+    point-rate wrench is zero wherever the unfiltered force is below the threshold anyway.
+    """
+    out = x.copy()
+    pad = int(round(FILTER_PAD_S * rate_hz))
+    n = len(x)
+    windows: list[list[int]] = []
+    for a, b in _segments(loaded):
+        lo, hi = max(0, a - pad), min(n, b + pad)
+        if windows and lo <= windows[-1][1]:
+            windows[-1][1] = hi
+        else:
+            windows.append([lo, hi])
+    for lo, hi in windows:
+        out[lo:hi] = lowpass(x[lo:hi], rate_hz, spec)
+    return out
 
 
 def push_direction(

@@ -24,6 +24,7 @@ from core.errors import C3DError
 
 BLOCK = 512
 MAX_PARAMETER_BLOCKS = 255
+MAX_DIMENSIONS = 7
 MAX_ANALOG_PER_FRAME = 65535
 _PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
 
@@ -84,8 +85,14 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
         name = data[pos + 2 : name_end].decode("latin-1").strip().upper()
         offset = struct.unpack(f"{endian}h", data[name_end : name_end + 2])[0]
         body = name_end + 2
+        if offset < 0:
+            # Offsets are unsigned 16-bit in some writers; treat as such, but they must move forward.
+            offset += 65536
+        nxt = name_end + offset if offset else end
         if ident < 0:
             groups[-ident] = name
+            if body + 1 > end or body + 1 + data[body] > max(nxt, body + 1):
+                raise C3DError(f"C3D group {name!r} has a description past its record")
         elif ident > 0:
             if body + 2 > end:
                 raise C3DError(f"C3D parameter {name!r} is truncated")
@@ -93,31 +100,32 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
             if dtype not in (-1, 1, 2, 4):
                 raise C3DError(f"C3D parameter {name!r} has an invalid data type {dtype}")
             ndims = data[body + 1]
+            if ndims > MAX_DIMENSIONS:
+                raise C3DError(f"C3D parameter {name!r} declares {ndims} dimensions (at most 7)")
             dims_end = body + 2 + ndims
             if dims_end > end:
                 raise C3DError(f"C3D parameter {name!r} has dimensions past the parameter section")
             dims = tuple(data[body + 2 : dims_end])
             count = abs(dtype)
+            nonzero = abs(dtype)
             for d in dims:
                 count *= d
-            if dims_end + count + 1 > end:
+                nonzero *= max(d, 1)
+            if nonzero > end - start:
+                raise C3DError(f"C3D parameter {name!r} declares dimensions {dims}, larger than the section")
+            if dims_end + count + 1 > min(end, nxt):
                 raise C3DError(
-                    f"C3D parameter {name!r} declares {count} bytes of data, more than the parameter "
-                    "section holds"
+                    f"C3D parameter {name!r} declares {count} bytes of data, more than its record holds"
                 )
             desc_len = data[dims_end + count]
-            if dims_end + count + 1 + desc_len > end:
-                raise C3DError(f"C3D parameter {name!r} has a description past the parameter section")
+            if dims_end + count + 1 + desc_len > min(end, nxt):
+                raise C3DError(f"C3D parameter {name!r} has a description past its record")
             pending.append((ident, name, dtype, dims, data[dims_end : dims_end + count]))
         visited += 1
         if visited > 100_000:
             raise C3DError("C3D parameter section has too many records")
         if offset == 0:
             break
-        if offset < 0:
-            # Offsets are unsigned 16-bit in some writers; treat as such, but they must move forward.
-            offset += 65536
-        nxt = name_end + offset
         if nxt <= pos:
             raise C3DError("C3D parameter records loop back on themselves")
         if nxt >= end:

@@ -338,3 +338,28 @@ def test_only_segment_points_means_no_markers(tmp_path):
 def test_errors_are_core_errors():
     for exc in (C3DError, MissingDataError, ParameterError):
         assert issubclass(exc, CoreError)
+
+
+def _record(data: bytes, name: bytes) -> int:
+    """Byte position just after a parameter record's name and offset (its type byte)."""
+    i = data.index(name, 512)
+    return i + len(name) + 2
+
+
+def test_fuzz_found_dimension_count_is_refused():
+    """Found by fuzzing: Y_SCREEN's number of dimensions flipped to 68 made ezc3d spin > 20 s."""
+    data = bytearray((DATA / "type-2a.c3d").read_bytes())
+    pos = _record(data, b"Y_SCREEN")
+    data[pos + 1] = 68
+    with pytest.raises(C3DError, match="68 dimensions"):
+        read_c3d(bytes(data))
+
+
+def test_fuzz_found_description_overrun_is_refused():
+    """Found by fuzzing: PRED_ERROR's description length 23 -> 218 made ezc3d allocate until bad_alloc."""
+    data = bytearray((DATA / "GaitCalib.c3d").read_bytes())
+    pos = _record(data, b"PRED_ERROR")
+    assert data[pos] == 4 and data[pos + 1] == 0  # float scalar
+    data[pos + 2 + 4] = 218
+    with pytest.raises(C3DError, match="description past its record"):
+        read_c3d(bytes(data))

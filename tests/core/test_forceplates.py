@@ -407,3 +407,15 @@ def test_foot_on_an_overridden_unusable_plate_is_invalid(trials):
     w = t.plates[0].at_points
     assert np.array_equal(loads["left"].invalid, w.loaded)
     assert not loads["left"].on_plate[w.loaded & ~t.plates[1].at_points.loaded].any()
+
+
+def test_windowed_filtering_equals_filtering_the_whole_record(trials, monkeypatch):
+    """The plate channels are filtered around contacts only; the point-rate wrench is unchanged."""
+    import core.forceplates as fp
+
+    monkeypatch.setattr(fp, "FILTER_PAD_S", 1e6)  # one window: the whole record
+    for name in ("type-2a.c3d", "GaitMotion.c3d", "BTS.c3d"):
+        whole = read_c3d(DATA / name)
+        for a, b in zip(trials[name].plates, whole.plates, strict=True):
+            assert np.array_equal(a.at_points.loaded, b.at_points.loaded)
+            assert np.abs(a.at_points.force - b.at_points.force).max() < 0.01
