@@ -28,11 +28,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Protocol
 
 import numpy as np
 
 from core.errors import ParameterError
+from core.segments import SegmentInertia
 
 SIDES = ("left", "right")
 LEG_JOINTS = ("hip", "knee", "ankle")
@@ -47,15 +47,6 @@ PROXIMAL = {
 }
 OFFSET_KEYS = tuple(f"{s}_{j}" for s in SIDES for j in LEG_JOINTS)
 TRIPLE_AXES = (1, 0, 2)  # y, x, z
-
-
-class SegmentInertiaLike(Protocol):
-    """What the model reads from core.segments.SegmentInertia."""
-
-    mass_kg: float
-    com_m: np.ndarray
-    inertia_kgm2: np.ndarray
-    length_m: float
 
 
 @dataclass(frozen=True)
@@ -118,7 +109,7 @@ class ChainModel:
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
-    inertias: Mapping[str, SegmentInertiaLike]
+    inertias: Mapping[str, SegmentInertia]
     joint_index: Mapping[str, slice]
     body_index: Mapping[str, int]
     body_dof: Mapping[str, int]
@@ -150,7 +141,7 @@ def _vector3(value: object, name: str) -> np.ndarray:
     return v
 
 
-def _check_inertia(seg: str, p: SegmentInertiaLike) -> tuple[float, np.ndarray, np.ndarray]:
+def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.ndarray]:
     try:
         mass = float(p.mass_kg)
         com = np.asarray(p.com_m, dtype=float)
@@ -172,7 +163,7 @@ def _check_inertia(seg: str, p: SegmentInertiaLike) -> tuple[float, np.ndarray, 
 
 
 def build_model(
-    inertias: Mapping[str, SegmentInertiaLike], offsets: Mapping[str, object]
+    inertias: Mapping[str, SegmentInertia], offsets: Mapping[str, object]
 ) -> ChainModel:
     """The tree from segment parameters and joint offsets.
 

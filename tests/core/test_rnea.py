@@ -3,8 +3,6 @@ residual, the mass matrix, frames and signs."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
@@ -19,17 +17,13 @@ from core.rnea import (
     rnea,
     root_residual,
 )
+from core.segments import SegmentInertia
 from core.spatial import rot_axis, rot_yxz, skew
 
 G = 9.81
 
 
-@dataclass(frozen=True)
-class Inertia:  # duck-types core.segments.SegmentInertia
-    mass_kg: float
-    com_m: np.ndarray
-    inertia_kgm2: np.ndarray
-    length_m: float
+Inertia = SegmentInertia
 
 
 def _inertia(mass, com, diag, off=(0.0, 0.0, 0.0)):
