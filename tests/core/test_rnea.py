@@ -486,3 +486,39 @@ def test_bad_inputs_raise_parameter_errors(model):
         joint_moments(model, data, "left_knee", convention="clinical")  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="joint"):
         joint_moments(model, data, "left_elbow")
+
+
+def test_workspace_reuse_gives_the_same_result_as_a_fresh_one(model):
+    n = 25
+    t = np.linspace(0.0, 1.0, n)
+    q1, qd1, qdd1 = _motion(t, seed=1)
+    q2, qd2, qdd2 = _motion(t, seed=2)
+    f = {"left_foot": (np.tile([1.0, 2.0, 300.0], (n, 1)), np.tile([0.0, 3.0, 0.0], (n, 1)))}
+    data = ChainData(model, n)
+    rnea(model, data, q1, qd1, qdd1, f)
+    tau_reused = rnea(model, data, q2, qd2, qdd2)
+    fresh = ChainData(model, n)
+    tau_fresh = rnea(model, fresh, q2, qd2, qdd2)
+    np.testing.assert_array_equal(tau_reused, tau_fresh)
+    np.testing.assert_array_equal(data.joint_moment_lab, fresh.joint_moment_lab)
+    np.testing.assert_array_equal(data.rotation, fresh.rotation)
+
+
+def test_lab_load_without_contact_ignores_an_undefined_cop(model):
+    n = 4
+    data = ChainData(model, n)
+    q = zeros(n)
+    q[:, 2] = 1.0
+    force = np.zeros((n, 3))
+    force[2] = [0.0, 0.0, 500.0]
+    cop = np.full((n, 3), np.nan)
+    cop[2] = [0.1, 0.1, 0.0]
+    tau = rnea(model, data, q, zeros(n), zeros(n), f_ext_lab={"left_foot": (force, cop, np.zeros((n, 3)))})
+    assert np.all(np.isfinite(tau))
+    free = rnea(model, data, q, zeros(n), zeros(n))
+    np.testing.assert_array_equal(tau[[0, 1, 3]], free[[0, 1, 3]])
+    assert np.abs(tau[2] - free[2]).max() > 10.0
+    cop[1] = np.nan
+    force[1] = [0.0, 0.0, 100.0]  # loaded but no COP: no number
+    tau = rnea(model, data, q, zeros(n), zeros(n), f_ext_lab={"left_foot": (force, cop, np.zeros((n, 3)))})
+    assert np.isnan(tau[1, model.joint_index["left_ankle"]]).all()
