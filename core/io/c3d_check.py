@@ -218,6 +218,21 @@ def declared_counts(data: bytes) -> Declared:
         spf = max(spf, analog_per_frame_h // n_analog)
     analog_values = max(analog_per_frame_h, n_analog * spf)
 
+    channels = n_analog or (analog_per_frame_h // spf_h if spf_h else 0)
+    if channels:
+        # ezc3d dereferences these per channel without checking (a missing one segfaults it).
+        for pname in ("SCALE", "OFFSET"):
+            entry = params.values.get(("ANALOG", pname))
+            if entry is None:
+                raise C3DError(f"C3D parameter ANALOG:{pname} is missing for {channels} analog channels")
+            size = 1
+            for d in entry[1]:
+                size *= d
+            if size < channels:
+                raise C3DError(
+                    f"C3D parameter ANALOG:{pname} has {size} values for {channels} analog channels"
+                )
+
     data_block = max(data_block_h, u16(p_data_start))
     if data_block == 0:
         raise C3DError("C3D header declares no data start block")

@@ -363,3 +363,26 @@ def test_fuzz_found_description_overrun_is_refused():
     data[pos + 2 + 4] = 218
     with pytest.raises(C3DError, match="description past its record"):
         read_c3d(bytes(data))
+
+
+def test_fuzz_found_missing_analog_offset_is_refused():
+    """Found by fuzzing: a flipped letter in ANALOG:OFFSET's name made ezc3d segfault."""
+    data = bytearray((DATA / "GaitCalib.c3d").read_bytes())
+    i = data.index(b"OFFSET", 512)
+    data[i] = ord("Q")
+    with pytest.raises(C3DError, match="ANALOG:OFFSET is missing"):
+        read_c3d(bytes(data))
+
+
+def test_too_few_analog_scales_are_refused():
+    """ANALOG:SCALE with fewer values than channels (ezc3d reads past it and segfaults)."""
+    data = bytearray((DATA / "type-2a.c3d").read_bytes())
+    hits = [i for i in range(512, 512 * 12) if data[i : i + 5] == b"SCALE" and data[i - 2] in (5, 0xFB)]
+    pos = next(i + 7 for i in hits if data[i + 7 : i + 10] == bytes([4, 1, 20]))  # ANALOG:SCALE, 20 floats
+    size = 4 * 20
+    desc = data[pos + 3 + size]
+    data[pos + 2] = 5  # five values; move the description so the record stays consistent
+    data[pos + 3 + 4 * 5] = desc
+    data[pos + 4 + 4 * 5 : pos + 4 + 4 * 5 + desc] = data[pos + 4 + size : pos + 4 + size + desc]
+    with pytest.raises(C3DError, match="ANALOG:SCALE has 5 values for 20"):
+        read_c3d(bytes(data))
