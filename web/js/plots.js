@@ -74,11 +74,11 @@ const CONFIG = { displaylogo: false, responsive: true,
 export function drawPanel(div, traces, { title, ytitle, shapes = [], legend = false, xtitle = "% gait cycle", filename, xrange = [0, 100] }) {
   const layout = {
     title: { text: title, font: { size: 13 }, x: 0.02, y: 0.97 },
-    margin: { l: 58, r: 8, t: 28, b: 38 },
+    margin: { l: 58, r: 8, t: 28, b: legend ? 64 : 38 },
     xaxis: { title: { text: xtitle, font: { size: 11 } }, range: xrange, zeroline: false },
     yaxis: { title: { text: ytitle, font: { size: 10 } }, zeroline: true, zerolinecolor: "#bbb" },
     shapes, showlegend: legend, hovermode: "x unified",
-    legend: { orientation: "h", y: -0.28, font: { size: 10 } },
+    legend: { orientation: "h", y: -0.42, font: { size: 10 } },
     font: { family: "system-ui, sans-serif", size: 11 },
     paper_bgcolor: "#fff", plot_bgcolor: "#fff",
   };
