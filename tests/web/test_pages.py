@@ -30,6 +30,12 @@ PARSE_JS = """async (b64) => {
 }"""
 
 
+UNLABELLED_JS = """() => [...document.querySelectorAll('input:not([type=hidden]), select, textarea, button')]
+  .filter((e) => !e.hidden && !(e.labels && e.labels.length) && !e.getAttribute('aria-label')
+                 && !(e.textContent || '').trim())
+  .map((e) => e.outerHTML.slice(0, 80))"""
+
+
 def _parameter_section(data: bytes) -> bytes:
     start = (data[0] - 1) * 512
     return data[: start + 512 * max(1, data[start + 2])]
@@ -58,9 +64,7 @@ def test_every_control_is_labelled(page, live_server, name):
     login(page, live_server)
     page.goto(f"{live_server.url}/ui/{name}")
     page.wait_for_load_state("networkidle")
-    unlabelled = page.evaluate("""() => [...document.querySelectorAll('input:not([type=hidden]), select, textarea, button')]
-      .filter((e) => !e.hidden && !(e.labels && e.labels.length) && !e.getAttribute('aria-label') && !(e.textContent || '').trim())
-      .map((e) => e.outerHTML.slice(0, 80))""")
+    unlabelled = page.evaluate(UNLABELLED_JS)
     assert unlabelled == []
 
 
