@@ -24,7 +24,7 @@ from core.forceplates import CHANNELS_PER_TYPE, SUPPORTED_TYPES, plate_wrenches,
 from core.io.c3d_check import check_c3d_bytes, declared_counts
 from core.trial import Analog, Event, EventKind, ForcePlate, Markers, ModelOutput, Side, Subject, Trial
 
-__all__ = ["check_c3d_bytes", "read_c3d", "lab_rotation"]
+__all__ = ["check_c3d_bytes", "read_c3d", "read_c3d_isolated", "lab_rotation"]
 
 VerticalAxis = Literal["auto", "x", "y", "z"]
 
@@ -558,3 +558,54 @@ def read_c3d(
         lab_rotation=R,
         measurement_type=mtype[0] if mtype and mtype[0] else None,
     )
+
+
+def _child(conn: Any, source: str | Path | bytes, kwargs: dict[str, Any], memory_mb: int) -> None:
+    import faulthandler
+    import resource
+
+    faulthandler.disable()  # a crash here is expected and reported by the parent
+    resource.setrlimit(resource.RLIMIT_AS, (memory_mb << 20, memory_mb << 20))
+    try:
+        conn.send(("ok", read_c3d(source, **kwargs)))
+    except CoreError as exc:
+        conn.send(("core", exc))
+    except BaseException as exc:  # MemoryError and the like inside the limited child
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def read_c3d_isolated(
+    source: str | Path | bytes, *, timeout_s: float = 30.0, memory_mb: int = 2048, **kwargs: Any
+) -> Trial:
+    """``read_c3d`` in a forked child with a memory limit (MiB) and a timeout (s).
+
+    For untrusted uploads: some corrupted files that pass ``check_c3d_bytes`` still make ezc3d
+    crash (segfault) or allocate without bound; here that becomes a ``C3DError`` instead of taking
+    the caller down. kwargs are passed to ``read_c3d``. Costs a fork and a pickle of the Trial.
+    """
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, source, kwargs, memory_mb), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        if not parent.poll(timeout_s):
+            raise C3DError(f"reading the C3D file took longer than {timeout_s:g} s (corrupt counts?)")
+        try:
+            status, payload = parent.recv()
+        except EOFError as exc:
+            raise C3DError("the C3D reader crashed on this file (corrupt parameter section?)") from exc
+    finally:
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5)
+        parent.close()
+    if status == "ok":
+        return payload  # type: ignore[no-any-return]
+    if status == "core":
+        raise payload
+    raise C3DError(f"not a readable C3D file: {payload}")

@@ -386,3 +386,21 @@ def test_too_few_analog_scales_are_refused():
     data[pos + 4 + 4 * 5 : pos + 4 + 4 * 5 + desc] = data[pos + 4 + size : pos + 4 + size + desc]
     with pytest.raises(C3DError, match="ANALOG:SCALE has 5 values for 20"):
         read_c3d(bytes(data))
+
+
+def test_isolated_reader_survives_an_ezc3d_segfault():
+    """GaitMotion with one parameter record turned into a group passes the structural check but
+    segfaults ezc3d (found by fuzzing): the isolated reader turns that into a C3DError."""
+    from core.io.c3d import read_c3d_isolated
+
+    data = bytearray((DATA / "GaitMotion.c3d").read_bytes())
+    i = data.index(b"Comments", 512)  # PROCESSING:Comments: name length, group id, name
+    assert data[i - 1] == 7
+    data[i - 1] = 256 - 3  # id -3: a group record
+    check_c3d_bytes(bytes(data))
+    with pytest.raises(C3DError, match="crashed"):
+        read_c3d_isolated(bytes(data), timeout_s=20)
+    good = read_c3d_isolated(DATA / "type-2a.c3d")
+    assert good.markers.labels == read_c3d(DATA / "type-2a.c3d").markers.labels
+    with pytest.raises(C3DError, match="not a C3D"):
+        read_c3d_isolated(b"nothing" * 200)
