@@ -581,7 +581,8 @@ def _cycles(
         t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
         if t0 < t[0] or t1 > t[-1]:
             continue
-        inside = (t >= t0) & (t <= t1)
+        # the closing strike belongs to the next cycle: validity is judged on [t0, t1)
+        inside = (t >= t0) & (t < t1)
         entry: dict[str, Any] = {
             "start_s": float(t0),
             "end_s": float(t1),
@@ -591,15 +592,19 @@ def _cycles(
         for key, group in groups.items():
             entry[key] = {j: cyc.resample_cycle(t, v, t0, t1) for j, v in group.items()}
         out.append(entry)
-    mean: dict[str, Any] = {"n_cycles": len(out)}
-    sd: dict[str, Any] = {"n_cycles": len(out)}
+    n_valid = sum(1 for c in out if c["valid"])
+    mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
+    sd: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
     mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
     sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
     for key, group in groups.items():
         mean[key], sd[key] = {}, {}
+        # kinetics average only the cycles whose every frame had a valid moment
+        use = out if key == "angles_deg" else [c for c in out if c["valid"]]
         for j in group:
-            stack = np.array([c[key][j] for c in out]) if out else np.empty((0, 101))
+            shape = np.shape(out[0][key][j]) if out else (101,)
+            stack = np.array([c[key][j] for c in use]) if use else np.full((1, *shape), np.nan)
             m, s = cyc.mean_sd(stack)
             mean[key][j], sd[key][j] = m, s
     return out, mean, sd
