@@ -419,8 +419,9 @@ def assign_plates(
     sides: dict[int, str] = {}
     reasons: dict[int, str] = {}
     involved: dict[int, tuple[str, ...]] = {}
+    low = {side: _grounded(pts, trial.rate_hz) for side, pts in feet.items()}
     for plate in trial.plates:
-        side, reason, inv = _assign_one(plate, feet, trial.rate_hz)
+        side, reason, inv = _assign_one(plate, feet, low)
         sides[plate.index], reasons[plate.index], involved[plate.index] = side, reason, inv
     for k, v in override.items():
         sides[k] = v
@@ -446,7 +447,7 @@ def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
 
 
 def _assign_one(
-    plate: ForcePlate, feet: dict[str, np.ndarray], rate_hz: float
+    plate: ForcePlate, feet: dict[str, np.ndarray], low: dict[str, np.ndarray]
 ) -> tuple[str, str, tuple[str, ...]]:
     w = plate.at_points
     contacts = [(a, b) for a, b in _segments(w.loaded) if b - a >= 2]
@@ -454,7 +455,6 @@ def _assign_one(
         return "unusable", "not loaded", ()
     if not feet:
         return "unusable", "no foot markers to tell which foot stood on it", ("left", "right")
-    low = {side: _grounded(pts, rate_hz) for side, pts in feet.items()}
     owners: list[str] = []
     involved: set[str] = set()
     problems: list[str] = []

@@ -605,7 +605,7 @@ def read_c3d_isolated(
         proc.join(5)
         parent.close()
     if status == "ok":
-        return payload  # type: ignore[no-any-return]
+        return payload
     if status == "core":
         raise payload
     raise C3DError(f"not a readable C3D file: {payload}")
