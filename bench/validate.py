@@ -98,7 +98,8 @@ def demo_check() -> list[str]:
         light = np.convolve(((fz > 0) & (fz < 40)).astype(float), np.ones(5), mode="same") > 0
         both = got.sides[side].moment_valid & truth.sides[side].moment_valid & ~light
         for joint in JOINTS:
-            e = got.sides[side].moments_nm_per_kg[joint][both] - truth.sides[side].moments_nm_per_kg[joint][both]
+            ref = truth.sides[side].moments_nm_per_kg[joint][both]
+            e = got.sides[side].moments_nm_per_kg[joint][both] - ref
             rms = np.sqrt(np.mean(e**2, axis=0))
             peak = np.nanmax(np.abs(truth.sides[side].moments_nm_per_kg[joint][both]), axis=0)
             lines.append(f"| {side} | {joint} | {' / '.join(f'{v:.4f}' for v in rms)} | "
@@ -126,10 +127,12 @@ def findings(name: str = "PiGKad_Motion.c3d") -> list[str]:
         h_sw, h_st = swing_stance(heavy, "left", joint)
         r_sw, _ = swing_stance(heavy, "right", joint)
         rb_sw, _ = swing_stance(base, "right", joint)
-        out.append(f"- 4 kg on the left shank, left {joint}: peak |swing| {b_sw:.3f} -> {h_sw:.3f} N·m/kg, "
-                   f"peak |stance| {b_st:.3f} -> {h_st:.3f}; right {joint} swing {rb_sw:.3f} -> {r_sw:.3f}")
+        out.append(f"- 4 kg on the left shank, left {joint}: peak |swing| {b_sw:.3f} -> {h_sw:.3f} "
+                   f"N·m/kg, peak |stance| {b_st:.3f} -> {h_st:.3f}; right {joint} swing "
+                   f"{rb_sw:.3f} -> {r_sw:.3f}")
     off = run_variant(base, preset("inertia_off"))
-    d = max(np.nanmax(np.abs(off.sides[s].moments_nm_per_kg[j][:, 0] - base.sides[s].moments_nm_per_kg[j][:, 0]))
+    d = max(np.nanmax(np.abs(off.sides[s].moments_nm_per_kg[j][:, 0]
+                             - base.sides[s].moments_nm_per_kg[j][:, 0]))
             for s in ("left", "right") for j in JOINTS)
     out.append(f"- inertia off (point masses): largest sagittal change {d:.4f} N·m/kg")
     for scale in ("mass_x0", "mass_x1", "mass_x2"):
@@ -177,12 +180,14 @@ def main() -> int:
                     lines.append(f"| {name} | {frames} | {filt.method} | error: {exc} | | | | | | |")
                     continue
                 for r in rows:
-                    lines.append(f"| {r['file']} | {r['frames']} | {filt.method} | {r['side']} | {r['joint']} | "
-                                 f"{r['plane']} | {r['phase']} | {r['r']:.3f} | {r['rmse']:.3f} | {r['n']} |")
+                    lines.append(f"| {r['file']} | {r['frames']} | {filt.method} | {r['side']} | "
+                                 f"{r['joint']} | {r['plane']} | {r['phase']} | {r['r']:.3f} | "
+                                 f"{r['rmse']:.3f} | {r['n']} |")
                     if r["plane"] == "sagittal" and r["phase"] == "stance":
                         summary.append((name, frames, filt.method, r["side"], r["joint"], r["r"], r["rmse"]))
     lines += ["", "### Sagittal stance summary (target with marker frames: r >= 0.95, RMSE <= 0.10 N·m/kg)",
-              "", "| file | frames | filter | side | joint | r | RMSE | target met |", "|---|---|---|---|---|---|---|---|"]
+              "", "| file | frames | filter | side | joint | r | RMSE | target met |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, frames, method, side, joint, r, rmse in summary:
         met = "yes" if (r >= 0.95 and rmse <= 0.10) else "no"
         lines.append(f"| {name} | {frames} | {method} | {side} | {joint} | {r:.3f} | {rmse:.3f} | {met} |")

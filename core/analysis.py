@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -29,10 +29,10 @@ from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
 from core.rnea import joint_moments, joint_powers, joint_reaction_forces, joint_torques, rnea, root_residual
 from core.segments import segment_parameters
-from core.trial import Event, Side, Subject, Trial
+from core.trial import Event, Subject, Trial
 
 SCHEMA = "gaitid.result/1"
-SIDES: tuple[Side, Side] = ("left", "right")
+SIDES: tuple[str, str] = ("left", "right")
 JOINTS = ("hip", "knee", "ankle")
 DISTAL = {"hip": "thigh", "knee": "shank", "ankle": "foot"}
 PROXIMAL = {"hip": "pelvis", "knee": "thigh", "ankle": "shank"}
@@ -114,10 +114,11 @@ class KinematicState:
     qdd: np.ndarray
     offsets: dict[str, np.ndarray]
     lengths: dict[str, float]
-    foot_load: dict[str, tuple[np.ndarray, np.ndarray]]
-    base_valid: dict[str, np.ndarray]
+    foot_load: Mapping[str, tuple[np.ndarray, np.ndarray]]
+    base_valid: Mapping[str, np.ndarray]
     events: tuple[Event, ...]
     meta: dict[str, Any]
+    offset_motion: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Flat name -> array mapping for np.savez_compressed (no pickles)."""
@@ -134,6 +135,8 @@ class KinematicState:
             out[f"foot_moment__{side}"] = m
         for side, v in self.base_valid.items():
             out[f"base_valid__{side}"] = v
+        for joint, (p, pd, pdd) in self.offset_motion.items():
+            out[f"offset_p__{joint}"], out[f"offset_pd__{joint}"], out[f"offset_pdd__{joint}"] = p, pd, pdd
         header = {
             "rate_hz": self.rate_hz,
             "first_frame": self.first_frame,
@@ -156,6 +159,15 @@ class KinematicState:
         }
         base_valid = {side: np.asarray(arrays[f"base_valid__{side}"], dtype=bool) for side in SIDES}
         events = tuple(Event(float(t), s, k, src) for t, s, k, src in header["events"])
+        motion = {
+            k[len("offset_p__"):]: (
+                np.asarray(v),
+                np.asarray(arrays["offset_pd__" + k[len("offset_p__"):]]),
+                np.asarray(arrays["offset_pdd__" + k[len("offset_p__"):]]),
+            )
+            for k, v in arrays.items()
+            if k.startswith("offset_p__")
+        }
         return cls(
             time_s=np.asarray(arrays["time_s"]),
             rate_hz=float(header["rate_hz"]),
@@ -171,6 +183,7 @@ class KinematicState:
             base_valid=base_valid,
             events=events,
             meta=header["meta"],
+            offset_motion=motion,
         )
 
 
@@ -233,6 +246,18 @@ def _check_mass(subject: Subject) -> float:
 # --------------------------------------------------------------------------- stages
 
 
+def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
+    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
+    jc = poses.joint_centres
+    out = {}
+    for side in SIDES:
+        for joint, parent in (("hip", "pelvis"), ("knee", f"{side}_thigh"), ("ankle", f"{side}_shank")):
+            pose = poses.poses[parent]
+            rel = jc[f"{side}_{joint}"] - pose.origin
+            out[f"{side}_{joint}"] = np.einsum("nji,nj->ni", pose.rotation, rel)
+    return out
+
+
 def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Constant joint offsets in the parent frame (median over frames) and segment lengths."""
     jc = poses.joint_centres
@@ -240,9 +265,11 @@ def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[s
     lengths: dict[str, float] = {}
 
     def local(parent: str, point: np.ndarray) -> np.ndarray:
+        return np.nanmedian(local_series(parent, point), axis=0)
+
+    def local_series(parent: str, point: np.ndarray) -> np.ndarray:
         pose = poses.poses[parent]
-        v = np.einsum("nji,nj->ni", pose.rotation, point - pose.origin)
-        return np.nanmedian(v, axis=0)
+        return np.einsum("nji,nj->ni", pose.rotation, point - pose.origin)
 
     for side in SIDES:
         offsets[f"{side}_hip"] = local("pelvis", jc[f"{side}_hip"])
@@ -258,7 +285,7 @@ def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[s
     return offsets, lengths
 
 
-def _stance_mask(events: tuple[Event, ...], side: Side, time_s: np.ndarray) -> np.ndarray:
+def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np.ndarray:
     """(n,) int: 1 in stance, 0 in swing, -1 where the events do not tell."""
     ev = sorted((e for e in events if e.side == side), key=lambda e: e.time_s)
     state = np.full(time_s.shape, -1, dtype=np.int8)
@@ -279,7 +306,7 @@ def _stance_mask(events: tuple[Event, ...], side: Side, time_s: np.ndarray) -> n
 
 
 def _foot_attachment(
-    poses: SegmentPoses, loads: Mapping[str, Any], n: int
+    poses: SegmentPoses, loads: Mapping[Any, Any], n: int
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Ground reaction on each foot resolved in the measured foot frame, moment about the ankle."""
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -365,11 +392,18 @@ def analyze(
     q_raw = chain_coordinates(poses)
     q, qd, qdd = smooth_derivatives(q_raw, trial.rate_hz, options.filter)
     feet = _foot_attachment(poses, loads, n)
+    # Measured joint centres move in their parent frames (soft tissue, joint-centre estimates):
+    # the chain follows them, so lever arms from the ground reaction to each joint are the measured ones.
+    offset_motion = {
+        joint: smooth_derivatives(series, trial.rate_hz, options.filter)
+        for joint, series in joint_offset_series(poses).items()
+    }
 
     time_s = trial.time_s
     base_valid: dict[str, np.ndarray] = {}
+    loads_by_side = cast("dict[str, Any]", loads)
     for side in SIDES:
-        load = loads.get(side)
+        load = loads_by_side.get(side)
         stance = _stance_mask(events, side, time_s)
         on_plate = np.asarray(load.on_plate, bool) if load is not None else np.zeros(n, bool)
         invalid = np.asarray(load.invalid, bool) if load is not None else np.zeros(n, bool)
@@ -391,6 +425,7 @@ def analyze(
         foot_load=feet,
         base_valid=base_valid,
         events=tuple(events),
+        offset_motion=offset_motion,
         meta={
             "frames_source": poses.source,
             "assumed": {k: float(v) for k, v in poses.assumed.items()},
@@ -439,25 +474,44 @@ def _scaled_offsets(state: KinematicState, inertias: Mapping[str, Any]) -> dict[
     return offsets
 
 
+def _scaled_motion(
+    state: KinematicState, inertias: Mapping[str, Any]
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
+    """Moving joint origins, scaled like the constant ones when a length was changed."""
+    if not state.offset_motion:
+        return None
+    out = dict(state.offset_motion)
+    for side in SIDES:
+        for seg, joint in ((f"{side}_thigh", f"{side}_knee"), (f"{side}_shank", f"{side}_ankle")):
+            measured, wanted = state.lengths[seg], float(inertias[seg].length_m)
+            if joint in out and measured > 0 and abs(wanted - measured) > 1e-12:
+                ratio = wanted / measured
+                p, pd, pdd = out[joint]
+                out[joint] = (p * ratio, pd * ratio, pdd * ratio)
+    return out
+
+
 def _dynamics(
     state: KinematicState,
     *,
     options: AnalysisOptions,
-    ground: Mapping[str, Mapping[str, np.ndarray]] | None,
+    ground: Mapping[Any, Mapping[str, np.ndarray]] | None,
     reference: dict[str, Any] | None,
 ) -> Result:
     params = dict(options.params or {})
     table = str(params.get("table", "winter"))
     toes = {f"{side}_foot": state.offsets[f"{side}_toe"] for side in SIDES if f"{side}_toe" in state.offsets}
     inertias = segment_parameters(
-        state.mass_kg, state.lengths, table=table, params=params, height_m=state.height_m, distal_m=toes or None
+        state.mass_kg, state.lengths, table=table, params=params, height_m=state.height_m,
+        distal_m=toes or None,
     )
     offsets = {k: v for k, v in _scaled_offsets(state, inertias).items() if not k.endswith("_toe")}
     model = build_model(inertias, offsets)
     n = state.q.shape[0]
     data = ChainData(model, n)
     f_ext = {f"{side}_foot": state.foot_load[side] for side in SIDES}
-    tau = rnea(model, data, state.q, state.qd, state.qdd, f_ext)
+    motion = _scaled_motion(state, inertias)
+    tau = rnea(model, data, state.q, state.qd, state.qdd, f_ext, offset_motion=motion)
 
     angles_chain = joint_angles_from_q(model, state.q)
     clinical = clinical_angles(angles_chain)
@@ -519,7 +573,7 @@ def _side_outputs(
     data: Any,
     tau: np.ndarray,
     state: KinematicState,
-    side: Side,
+    side: str,
     clinical: Mapping[str, np.ndarray],
     options: AnalysisOptions,
 ) -> SideResult:
@@ -568,7 +622,7 @@ def _side_outputs(
 
 def _cycles(
     state: KinematicState,
-    side: Side,
+    side: str,
     angles: Mapping[str, np.ndarray],
     moments_kg: Mapping[str, np.ndarray],
     powers: Mapping[str, np.ndarray],

@@ -98,7 +98,7 @@ def _coordinates(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ph = -w * strike
         m = SIDE_SIGN[side]
         hip_flex = _sines(t, [(0.35, GAIT_HZ, ph)], const=0.17)
-        cols.append(tuple(-c for c in hip_flex))  # θ1 = -hip flexion
+        cols.append((-hip_flex[0], -hip_flex[1], -hip_flex[2]))  # θ1 = -hip flexion
         cols.append(_sines(t, [(0.06 * m, GAIT_HZ, ph + 1.0)], const=-0.02 * m))
         cols.append(_sines(t, [(0.08 * m, GAIT_HZ, ph + 0.5)]))
         knee = _sines(t, [(0.45, GAIT_HZ, ph - w * 0.73), (0.15, 2 * GAIT_HZ, ph * 2 - 2 * w * 0.15)],
@@ -107,7 +107,7 @@ def _coordinates(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cols.append(_sines(t, [(0.03 * m, GAIT_HZ, ph)]))
         cols.append(_sines(t, [(0.05 * m, GAIT_HZ, ph + 2.0)]))
         ankle = _sines(t, [(0.15, GAIT_HZ, ph - 1.2), (0.05, 2 * GAIT_HZ, ph)], const=0.02)
-        cols.append(tuple(-c for c in ankle))  # θ1 = -dorsiflexion
+        cols.append((-ankle[0], -ankle[1], -ankle[2]))  # θ1 = -dorsiflexion
         cols.append(_sines(t, [(0.05 * m, GAIT_HZ, ph + 0.7)]))
         cols.append(_sines(t, [(0.04 * m, GAIT_HZ, ph - 0.4)]))
     q = np.stack([c[0] for c in cols], axis=1)

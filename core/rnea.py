@@ -92,8 +92,14 @@ def rnea(
     *,
     f_ext_lab: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
     gravity: tuple[float, float, float] | np.ndarray = GRAVITY,
+    offset_motion: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
 ) -> np.ndarray:
     """Generalised forces of the chain for a motion and external loads.
+
+    offset_motion (optional): leg joint ("left_hip", "left_knee", "left_ankle", ...) ->
+    (p (n, 3) m, ṗ (n, 3) m/s, p̈ (n, 3) m/s²), a joint origin that moves in its parent frame
+    (measured joint centres: the segment lengths of real data are not constant). It replaces the
+    model's constant offset of that joint; the outward pass adds 2 ω × ṗ + p̈ to the transfer.
 
     q (n, nq): m for dofs 0-2 (pelvis origin y, x, z in the lab), rad for the rest (chain
     signs); qd (n, nq) m/s, rad/s; qdd (n, nq) m/s², rad/s². f_ext: body -> (force_local (n, 3)
@@ -115,13 +121,37 @@ def rnea(
         raise ParameterError("gravity", "must be a finite (3,) vector in m/s²")
 
     lab_loads = _check_lab_loads(model, f_ext_lab, n)
+    moving = _collect_offset_motion(offset_motion, n)
     tau = np.empty((n, model.nq))
     for b0 in range(0, n, BLOCK):
         sl = slice(b0, min(n, b0 + BLOCK))
         q_b, qd_b, qdd_b = (np.ascontiguousarray(x[sl].T) for x in (q, qd, qdd))  # (nq, m)
-        _rnea_block(model, data, sl, q_b, qd_b, qdd_b, loads, lab_loads, g)
+        mv = None if moving is None else {k: (p[..., sl], pd[..., sl], pdd[..., sl])
+                                          for k, (p, pd, pdd) in moving.items()}
+        _rnea_block(model, data, sl, q_b, qd_b, qdd_b, loads, lab_loads, g, mv)
         tau[sl] = data.tau_cm[:, sl].T
     return tau
+
+
+def _collect_offset_motion(
+    offset_motion: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None, n: int
+) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
+    """joint -> (p, ṗ, p̈) -> leg dof k (0 hip, 3 knee, 6 ankle) -> three (3, 2, n) arrays."""
+    if not offset_motion:
+        return None
+    first = {"hip": 0, "knee": 3, "ankle": 6}
+    out: dict[int, list[np.ndarray]] = {}
+    for joint, arrays in offset_motion.items():
+        side, _, name = joint.partition("_")
+        if side not in SIDES or name not in first:
+            raise ParameterError("offset_motion", f"unknown leg joint {joint!r}")
+        k = first[name]
+        slot = out.setdefault(k, [np.full((3, 2, n), np.nan) for _ in range(3)])
+        for i, a in enumerate(arrays):
+            slot[i][:, SIDES.index(side)] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
+    if any(np.isnan(a).all(axis=(0, 2)).any() for v in out.values() for a in v):
+        raise ParameterError("offset_motion", "give both sides of a joint, or neither")
+    return {k: (v[0], v[1], v[2]) for k, v in out.items()}
 
 
 BLOCK = 4096
@@ -139,6 +169,7 @@ def _rnea_block(
     loads: dict,
     lab_loads: dict,
     g: np.ndarray,
+    moving: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
 ) -> None:
     """The recursion on the frames ``sl`` (component-major inputs (nq, m))."""
     m = qT.shape[1]
@@ -185,8 +216,14 @@ def _rnea_block(
     sL = sq[3:].reshape(2, 9, m).transpose(1, 0, 2)
     lx = np.repeat(x[:, :, None], 2, axis=2)
     lpos = np.repeat(pos[:, None], 2, axis=1)
+    leg_offset = list(lp.offset)
+    for k, (p_k, _, _) in (moving or {}).items():
+        leg_offset[k] = p_k
     for k in range(9):
-        _out_step(lx, lpos, axes[6 + k], cL[k], sL[k], qdL[k], qddL[k], lp.offset[k])
+        if moving and k in moving:  # a moving joint origin: the extra transfer terms, parent frame
+            _, pd_k, pdd_k = moving[k]
+            lx[:, 2] += 2.0 * sp.cross(lx[:, 0], pd_k) + pdd_k
+        _out_step(lx, lpos, axes[6 + k], cL[k], sL[k], qdL[k], qddL[k], leg_offset[k])
         if k % 3 == 2:
             bodies = slice(1 + k // 3, 7, 3)  # left, right of this segment (BODIES order)
             data.omega[:, bodies, sl], data.domega[:, bodies, sl] = lx[:, 0], lx[:, 1]
@@ -203,7 +240,7 @@ def _rnea_block(
     for k in range(8, -1, -1):
         if k < 8:  # the child link k + 1: R f_{k+1}, R n_{k+1} + P_{k+1} × R f_{k+1}
             sp.rotate_in_place(y, axes[6 + k + 1], cL[k + 1], sL[k + 1], transpose=False)
-            pc = lp.offset[k + 1]
+            pc = leg_offset[k + 1]
             if pc is not None:
                 mom += sp.cross(pc, f)
         if k % 3 == 2:
@@ -228,7 +265,7 @@ def _rnea_block(
 
     # ---------------------------------------------------------------- inward: root J6..J1
     sp.rotate_in_place(y, axes[6], cL[0], sL[0], transpose=False)
-    p0 = lp.offset[0]
+    p0 = leg_offset[0]
     if p0 is not None:
         mom += sp.cross(p0, f)
     yr = y.sum(axis=2)  # (3, 2, m): the two hips' loads on the upper body

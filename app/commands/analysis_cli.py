@@ -100,7 +100,7 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the analysis subcommands to the `gaitid` parser."""
     a = sub.add_parser("analyze", help="analyse one C3D trial and write RESULT.json")
     a.add_argument("trial", help="walking trial (.c3d)")
