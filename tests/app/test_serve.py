@@ -46,22 +46,23 @@ def test_first_start_account_and_demo(tmp_path: Path) -> None:
         "GAITID_WORKERS": "1",
         "GAITID_UPLOAD_LIMIT_BYTES": "200000",
     }
+    log_path = tmp_path / "serve.log"
+    log = log_path.open("w")  # a file, not a pipe: the request log must never block the server
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
         env=env,
         cwd=REPO,
-        stdout=subprocess.PIPE,
+        stdout=log,
         stderr=subprocess.STDOUT,
         text=True,
     )
     try:
-        out = []
-        assert proc.stdout is not None
-        while not any("API token" in line for line in out):
-            line = proc.stdout.readline()
-            assert line, "".join(out)
-            out.append(line)
-        text = "".join(out)
+        deadline = time.monotonic() + 60
+        text = ""
+        while "API token" not in text:
+            assert proc.poll() is None and time.monotonic() < deadline, log_path.read_text()
+            time.sleep(0.1)
+            text = log_path.read_text()
         password = re.search(r"admin@localhost / (\S+)", text)
         assert password, text
         base = f"http://127.0.0.1:{port}"
@@ -98,4 +99,6 @@ def test_first_start_account_and_demo(tmp_path: Path) -> None:
             assert r.status_code == 413 and r.json()["error"] == "payload_too_large"
     finally:
         proc.terminate()
-        proc.wait(20)
+        proc.wait(60)
+        log.close()
+    assert "Traceback" not in log_path.read_text()
