@@ -70,7 +70,8 @@ def _relative_change(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @pytest.mark.xfail(strict=True, reason="measured: hip and knee sagittal change by about 10-12 % RMS "
-                   "with point masses (ankle < 5 %); the paper calls them practically identical (docs/validation.md)")
+                   "with point masses (ankle < 5 %); the paper calls them practically identical "
+                   "(docs/validation.md)")
 def test_3_inertia_off_hip_and_knee_practically_the_same(base):
     off = run_variant(base, preset("inertia_off"))
     for side in ("left", "right"):
