@@ -191,7 +191,23 @@ def main() -> int:
     for name, frames, method, side, joint, r, rmse in summary:
         met = "yes" if (r >= 0.95 and rmse <= 0.10) else "no"
         lines.append(f"| {name} | {frames} | {method} | {side} | {joint} | {r:.3f} | {rmse:.3f} | {met} |")
-    lines += ["", "## 3. The paper's findings on PiGKad_Motion.c3d", ""]
+    lines += ["", "### Reading the tables", "",
+              "- Ankle moments agree with Plug-in Gait to r ~ 1 in stance; knee moments meet the target "
+              "on PiGKad_Motion with no extra smoothing; hip moments do not (r ~ 0.90-0.94, RMSE ~ "
+              "0.23-0.26 N·m/kg). The joint chain follows the measured joint centres (moving joint "
+              "origins), so segment-length variation is not the cause; the remaining hip difference is "
+              "still open (candidates: PiG's handling of the plate samples within a frame, its "
+              "thigh/pelvis inertial model, the hip-centre velocity it differentiates).",
+              "- PlugInC3D.c3d (Workstation 4.4) stores no anthropometrics; its marker frames are refused "
+              "(no knee/ankle widths and no medial markers: no published regression exists), and its "
+              "file frames' ankle angles differ from PiG's (docs/kinematics.md).",
+              "- Smoothing again at 6 Hz lowers agreement with PiG, as MANIFEST predicts: PiG itself "
+              "applies no filter before its dynamics.", ""]
+    lines += ["", "## 3. The paper's findings on PiGKad_Motion.c3d", "",
+              "Default processing (6 Hz spline). Automated checks: tests/core/test_findings.py. "
+              "Measured deviations from the paper: with point masses hip and knee sagittal moments "
+              "change by ~10-12 % RMS (the paper: practically identical); ±10 % thigh and shank "
+              "lengths move the hip by ~20-23 % RMS.", ""]
     lines += findings()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
