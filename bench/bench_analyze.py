@@ -17,6 +17,7 @@ import ezc3d  # noqa: E402
 
 from core.analysis import analyze, run_variant  # noqa: E402
 from core.errors import CoreError  # noqa: E402
+from core.filtering import clear_caches  # noqa: E402
 from core.io.c3d import read_c3d  # noqa: E402
 from core.trial import Subject  # noqa: E402
 from core.whatif import preset  # noqa: E402
@@ -50,7 +51,9 @@ def main() -> int:
         except CoreError as exc:
             print(f"| {path.name} | {bare * 1e3:.1f} | refused: {exc.code} | | |")
             continue
-        full = median_time(lambda p=path, s=subject: analyze(read_c3d(p), subject=s), args.repeat)
+        # cold: no spline factorisation cached from the previous run of the same file
+        full = median_time(lambda p=path, s=subject: (clear_caches(), analyze(read_c3d(p), subject=s)),
+                           args.repeat)
         params = preset("added_4kg_left_shank")
         variant = median_time(lambda r=result, pr=params: run_variant(r, pr), args.repeat)
         print(f"| {path.name} | {bare * 1e3:.1f} | {full * 1e3:.1f} | {full / bare:.2f} | "

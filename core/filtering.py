@@ -374,17 +374,9 @@ def _fit_spline(
 ) -> tuple[list[FloatArray], FloatArray]:
     """Quadratic trend [q, q', q''] and B-spline coefficients c (L + 4, k) on knots arange(-5, L + 5)."""
     L = y.shape[0]
-    v0, _, _, E = _stencils()
+    v0, _, _, _ = _stencils()
     lam = _lam(fc_over_fs)
-    N = L + 4
     wf = w.astype(np.float64)
-    ab = np.zeros((6, N))  # upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j
-    for a in range(6):
-        for b_ in range(a, 6):
-            ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
-    for a in range(5):
-        for b_ in range(a, 5):
-            ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * wf
     if detrend:
         q, r = _detrend(y, w, T)
     else:  # only for tests of the raw solve
@@ -392,7 +384,7 @@ def _fit_spline(
     yw = np.where(w[:, None], r, 0.0)
     B = _collocation(L, v0)
     rhs = B.T @ yw
-    factor = (cholesky_banded(ab, check_finite=False), False)
+    factor = (_banded_factor(L, lam, np.packbits(w).tobytes()), False)
     c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
     if lam > _REFINE_LAM:
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
@@ -422,10 +414,40 @@ def _penalty_product(c: FloatArray) -> FloatArray:
     return -np.diff(np.pad(m, ((3, 3), (0, 0))), n=3, axis=0)
 
 
+@lru_cache(maxsize=32)
+def _banded_factor(L: int, lam: float, w_bits: bytes) -> FloatArray:
+    """Cholesky factor (upper banded) of B^T W B + lam G; cached: every column, every call of one
+    analysis with the same length, weights and cutoff shares it. Read-only."""
+    w = np.unpackbits(np.frombuffer(w_bits, dtype=np.uint8), count=L).astype(np.float64)
+    v0, _, _, E = _stencils()
+    ab = np.zeros((6, L + 4))  # upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j
+    for a in range(6):
+        for b_ in range(a, 6):
+            ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
+    for a in range(5):
+        for b_ in range(a, 5):
+            ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * w
+    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
+    factor.setflags(write=False)
+    return factor
+
+
 def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:
     """Rows s(k), k = 0..L-1, from the L + 4 coefficients: 5-tap stencil(s) v (stacked blocks of 5)."""
+    return _collocation_cached(L, np.ascontiguousarray(v, dtype=np.float64).tobytes())
+
+
+@lru_cache(maxsize=64)
+def _collocation_cached(L: int, v_bytes: bytes) -> sp.csr_matrix:
+    v = np.frombuffer(v_bytes, dtype=np.float64)
     blocks = [
         sp.diags([np.full(L, vv) for vv in v[i : i + 5]], offsets=range(5), shape=(L, L + 4))
         for i in range(0, v.size, 5)
     ]
     return sp.csr_matrix(sp.vstack(blocks) if len(blocks) > 1 else blocks[0])
+
+
+def clear_caches() -> None:
+    """Forget cached spline factorisations (benchmarks measure cold runs with it)."""
+    _banded_factor.cache_clear()
+    _collocation_cached.cache_clear()
