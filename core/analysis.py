@@ -6,7 +6,12 @@ what-if study fast. ``result_to_json`` gives the ``gaitid.result/1`` document (d
 
 Smoothing is applied to the chain coordinates q (root translation, upper-body orientation and the
 joint angles), as in the paper: q, q̇ and q̈ are then the value and analytic derivatives of one
-spline and are mutually consistent by construction. The ground reaction is attached to the
+spline and are mutually consistent by construction. With no extra smoothing (filter "none") the
+derivatives are central finite differences of the samples instead (``derivatives="auto"``): an
+interpolating spline differentiates like an ideal differentiator up to the Nyquist frequency and
+multiplies the residual noise of the samples by ω² (0.23-0.26 N·m/kg hip error against Plug-in
+Gait on PiGKad_Motion), while central differences, which Plug-in Gait uses, attenuate it
+(docs/validation.md, "Why the hip differed"). The ground reaction is attached to the
 measured foot frame (force and lever arm resolved in it), so the COP-to-ankle lever arm does not
 depend on the rigid chain's constant segment lengths.
 """
@@ -22,7 +27,7 @@ import numpy as np
 
 from core import cycles as cyc
 from core.errors import NoForcePlatesError, ParameterError
-from core.filtering import FilterSpec, smooth_derivatives
+from core.filtering import FilterSpec, lowpass, smooth_derivatives
 from core.forceplates import assign_plates, foot_wrenches
 from core.frames import SegmentPoses, segment_poses
 from core.kinematics import chain_coordinates, clinical_angles
@@ -49,7 +54,12 @@ CONVENTIONS = {
     "transverse": "internal rotator +",
     "angles": "flexion +, adduction +, internal rotation +; ankle dorsiflexion +",
     "units": "angles deg, moments N·m and N·m/kg, powers W/kg, forces N, time s",
+    "reference": "Plug-in Gait moments as stored: X = our sagittal, Y = our frontal, Z = minus our "
+    "transverse (PiG's Z is + for an external rotator moment); multiply by reference.plane_sign",
 }
+# Plug-in Gait's stored X, Y, Z moment components -> our [sagittal, frontal, transverse], both
+# sides (established on PiGKad_Motion.c3d and PlugInC3D.c3d; tests/core/test_analysis.py).
+PIG_PLANE_SIGN = (1.0, 1.0, -1.0)
 
 
 def _version() -> str:
@@ -72,6 +82,9 @@ class AnalysisOptions:
     label_map: lab marker names -> gaitid (CGM) names.
     moment_frame: frame the moment vectors are resolved in ("distal", "proximal", "lab").
     convention: "internal" (net muscle, default) or "external" moments.
+    derivatives: q̇, q̈ as the filter's analytic derivatives ("filter"), as central finite
+    differences of the filtered samples ("central"), or "auto": central for filter "none"
+    (unsmoothed samples, as Plug-in Gait), the filter's own otherwise.
     """
 
     frames: Literal["auto", "file", "markers"] = "auto"
@@ -81,6 +94,15 @@ class AnalysisOptions:
     label_map: Mapping[str, str] | None = None
     moment_frame: Literal["distal", "proximal", "lab"] = "distal"
     convention: Literal["internal", "external"] = "internal"
+    derivatives: Literal["auto", "filter", "central"] = "auto"
+
+    def derivative_method(self) -> str:
+        """"central" or "filter": what ``derivatives`` resolves to for this filter."""
+        if self.derivatives not in ("auto", "filter", "central"):
+            raise ParameterError("derivatives", f"must be 'auto', 'filter' or 'central', got {self.derivatives!r}")
+        if self.derivatives == "auto":
+            return "central" if self.filter.method == "none" else "filter"
+        return self.derivatives
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -91,6 +113,7 @@ class AnalysisOptions:
             "label_map": dict(self.label_map) if self.label_map else None,
             "moment_frame": self.moment_frame,
             "convention": self.convention,
+            "derivatives": self.derivatives,
         }
 
 
@@ -285,6 +308,28 @@ def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[s
     return offsets, lengths
 
 
+def central_differences(x: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """First and second derivatives of ``x`` (n, ...) sampled at ``rate_hz``: central differences,
+    ẋ_i = (x_{i+1} - x_{i-1}) / 2h and ẍ the same applied to ẋ (second-order one-sided at the
+    ends); units u/s and u/s². NaN spreads to the neighbours of a missing sample."""
+    x = np.asarray(x, dtype=float)
+    if x.shape[0] < 3:
+        raise ParameterError("n_frames", f"central differences need at least 3 frames, got {x.shape[0]}")
+    h = 1.0 / float(rate_hz)
+    xd = np.gradient(x, h, axis=0, edge_order=2)
+    return xd, np.gradient(xd, h, axis=0, edge_order=2)
+
+
+def _derivatives(
+    x: np.ndarray, rate_hz: float, options: AnalysisOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x_s, ẋ, ẍ) of a (n, ...) series by the options' filter and derivative method."""
+    if options.derivative_method() == "central":
+        xs = lowpass(x, rate_hz, options.filter)
+        return (xs, *central_differences(xs, rate_hz))
+    return smooth_derivatives(x, rate_hz, options.filter)
+
+
 def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np.ndarray:
     """(n,) int: 1 in stance, 0 in swing, -1 where the events do not tell."""
     ev = sorted((e for e in events if e.side == side), key=lambda e: e.time_s)
@@ -352,7 +397,9 @@ def _reference(trial: Trial) -> dict[str, Any] | None:
         return None
     return {
         "source": "Plug-in Gait (stored in the file)",
-        "conventions": "moments N·m/kg, internal, X sagittal extensor/plantarflexor +; angles deg",
+        "conventions": "moments N·m/kg as stored, internal: X sagittal extensor/plantarflexor + (= ours), "
+        "Y frontal (= ours), Z transverse external rotator + (= minus ours); angles deg",
+        "plane_sign": list(PIG_PLANE_SIGN),
         "sides": sides,
     }
 
@@ -390,12 +437,12 @@ def analyze(
 
     n = trial.n_frames
     q_raw = chain_coordinates(poses)
-    q, qd, qdd = smooth_derivatives(q_raw, trial.rate_hz, options.filter)
+    q, qd, qdd = _derivatives(q_raw, trial.rate_hz, options)
     feet = _foot_attachment(poses, loads, n)
     # Measured joint centres move in their parent frames (soft tissue, joint-centre estimates):
     # the chain follows them, so lever arms from the ground reaction to each joint are the measured ones.
     offset_motion = {
-        joint: smooth_derivatives(series, trial.rate_hz, options.filter)
+        joint: _derivatives(series, trial.rate_hz, options)
         for joint, series in joint_offset_series(poses).items()
     }
 
@@ -431,6 +478,7 @@ def analyze(
             "assumed": {k: float(v) for k, v in poses.assumed.items()},
             "plates": {str(k): v for k, v in assignment.sides.items()},
             "plate_reasons": {str(k): v for k, v in assignment.reasons.items()},
+            "derivatives": options.derivative_method(),
         },
     )
     ground = {
@@ -530,6 +578,8 @@ def _dynamics(
         "plates": state.meta.get("plates", {}),
         "plate_reasons": state.meta.get("plate_reasons", {}),
         "smoothed": "chain coordinates q (root translation, upper-body orientation, joint angles)",
+        "derivatives": "central differences" if state.meta.get("derivatives") == "central"
+        else "analytic derivatives of the filter",
     }
     if ground is None:
         ground = {side: {} for side in SIDES}
