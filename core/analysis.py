@@ -99,7 +99,7 @@ class AnalysisOptions:
     def derivative_method(self) -> str:
         """"central" or "filter": what ``derivatives`` resolves to for this filter."""
         if self.derivatives not in ("auto", "filter", "central"):
-            raise ParameterError("derivatives", f"must be 'auto', 'filter' or 'central', got {self.derivatives!r}")
+            raise ParameterError("derivatives", f"must be auto, filter or central, not {self.derivatives!r}")
         if self.derivatives == "auto":
             return "central" if self.filter.method == "none" else "filter"
         return self.derivatives
