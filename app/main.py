@@ -18,6 +18,7 @@ from app.jobs import handlers
 from app.jobs.queue import DatabaseQueue
 from app.jobs.routes import router as jobs_router
 from app.jobs.worker import WorkerPool
+from app.middleware import LoginRateLimitMiddleware, SecurityHeadersMiddleware
 from app.migrate import check_schema
 from app.results.routes import router as results_router
 from app.sessions.routes import router as sessions_router
@@ -78,6 +79,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
+    app.add_middleware(LoginRateLimitMiddleware)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 429s and CORS answers
 
     @app.get("/api/v1/health", tags=["health"])
     def health() -> dict[str, str]:
