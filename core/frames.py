@@ -41,6 +41,11 @@ class SegmentPoses:
     tibial_torsion_rad: side -> τ, rad: the ankle's proximal frame is the shank frame turned by
     ``Rot(z, τ)`` (Plug-in Gait's "torsioned tibia", whose y axis passes through the ankle
     marker); the knee uses the shank frame itself. Used by the clinical ankle angles only.
+    marker_set: the marker convention the labels were read with (source "markers"): a key of
+    core.markersets.MARKER_SETS, "none" (labels taken as CGM names), with "+label_map" when the
+    user's label map was applied over it. methods: what was done, in words: "marker_set", and per
+    side "{side}_knee" / "{side}_ankle" (joint centre: chord or lateral/medial midpoint),
+    "{side}_foot" (PiG foot with static offsets, or anatomical), "hip", virtual markers ("LTOE").
     """
 
     poses: dict[str, Pose]
@@ -50,6 +55,8 @@ class SegmentPoses:
     assumed: dict[str, float] = field(default_factory=dict)
     valid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     tibial_torsion_rad: dict[str, float] = field(default_factory=dict)
+    marker_set: str | None = None
+    methods: dict[str, str] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -192,12 +199,15 @@ def segment_poses(
     label_map: Mapping[str, str] | None = None,
     static: Trial | None = None,
     subject: Subject | None = None,
+    marker_set: str = "auto",
 ) -> SegmentPoses:
     """Segment poses of every segment in SEGMENTS.
 
     source: "file" (the file's PiG segment points), "markers" (PiG/CGM1 lower body from the
     markers, see core.markersets), or "auto" (file if all its segment points are present, else
-    markers). label_map: lab label -> CGM label (e.g. {"L_IAS": "LASI"}). static: a static
+    markers). label_map: lab label -> CGM label (e.g. {"L_IAS": "LASI"}), applied over the
+    built-in marker set ``marker_set`` ("auto": detected from the labels, see
+    core.markersets.MARKER_SETS; "none": labels are CGM names already). static: a static
     trial of the same subject for the foot offsets. subject: anthropometrics overriding
     ``trial.subject`` field by field (fields left None fall back to the trial's).
     """
@@ -205,11 +215,12 @@ def segment_poses(
         raise ParameterError("source", f"must be 'auto', 'file' or 'markers', not {source!r}")
     if source == "file" or (source == "auto" and not file_points_missing(trial)):
         if source == "file" and file_points_missing(trial):
-                raise MissingMarkersError(file_points_missing(trial))
+            raise MissingMarkersError(file_points_missing(trial))
         return poses_from_file(trial)
     from core.markersets import poses_from_markers
 
-    return poses_from_markers(trial, label_map=label_map, static=static, subject=subject)
+    return poses_from_markers(trial, label_map=label_map, static=static, subject=subject,
+                              marker_set=marker_set)
 
 
 __all__ = [

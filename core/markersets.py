@@ -1,24 +1,30 @@
 """Segment poses from markers: the conventional gait model (Plug-in Gait / CGM1 lower body).
 
-Marker names are CGM's (LASI RASI LPSI RPSI | SACR, LTHI LKNE LTIB LANK LHEE LTOE, R...); a
-``label_map`` (lab label -> CGM label) renames a lab's markers first. All lengths in m.
+Inside, markers carry CGM names (LASI RASI LPSI RPSI | SACR, LTHI LKNE LTIB LANK LHEE LTOE,
+R...), plus the medial markers LKNM (medial femoral epicondyle), LMED (medial malleolus) and the
+metatarsal heads LFMH (first), LVMH (fifth), as in CGM2. A lab's labels are renamed by a
+built-in marker set (:data:`MARKER_SETS`, detected from the labels) and/or the user's
+``label_map`` (lab label -> CGM name; its entries win). All lengths in m.
 
 Method (docs/kinematics.md has the details and citations):
 - pelvis: y = LASI - RASI, x = mid-ASIS - sacrum (SACR or mid-PSIS) made orthogonal to y,
   z = x × y; hip joint centres by Davis et al. (1991) as in Plug-in Gait;
-- knee and ankle joint centres by PiG's chord construction: KJC in the plane (HJC, THI, KNE)
-  with KNE - KJC ⊥ HJC - KJC and |KNE - KJC| = knee width / 2 + marker radius; AJC likewise
-  from (KJC, TIB, ANK) with ankle width; thigh z = HJC - KJC, y through KNE; shank z =
-  KJC - AJC, y through ANK (Plug-in Gait's "torsioned tibia"), the shank frame for the knee
-  is that turned back by the tibial torsion;
+- knee and ankle joint centres: the midpoint of the lateral and medial markers where the medial
+  one exists, else PiG's chord construction: KJC in the plane (HJC, THI, KNE) with
+  KNE - KJC ⊥ HJC - KJC and |KNE - KJC| = knee width / 2 + marker radius; AJC likewise from
+  (KJC, TIB, ANK) with the ankle width; thigh z = HJC - KJC, y through KNE; shank z = KJC - AJC,
+  y through ANK (Plug-in Gait's "torsioned tibia"; with midpoints these are the epicondylar and
+  malleolar axes, ISB-like), the shank frame for the knee is that turned back by the tibial torsion;
 - foot: PiG's uncorrected foot (z_PiG = AJC - TOE, y from the ankle axis) turned by the static
-  offsets StaticPlantFlex (about y) and StaticRotOff (about x_PiG), then mapped to our axes.
+  offsets StaticPlantFlex (about y) and StaticRotOff (about x_PiG), then mapped to our axes; or,
+  for marker sets with calcaneus and metatarsal heads and no static offsets, the anatomical foot
+  x = TOE - HEE (TOE = mid metatarsal heads), y along the metatarsal heads (fifth lateral).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -30,54 +36,211 @@ MARKER_DIAMETER_DEFAULT_M = 0.014  # Plug-in Gait's default marker diameter
 LEG_LENGTH_PER_HEIGHT = 0.530 - 0.039  # Winter (2009) Fig. 4.1: greater trochanter - ankle heights
 DAVIS_THETA_RAD = 0.500000178813934  # Plug-in Gait's values of Davis' 28.4° and 18°
 DAVIS_BETA_RAD = 0.314000427722931
-
-REQUIRED: dict[str, tuple[str, ...]] = {
-    "pelvis": ("LASI", "RASI"),
-    "left_thigh": ("LTHI", "LKNE"),
-    "left_shank": ("LTIB", "LANK"),
-    "left_foot": ("LTOE",),
-    "right_thigh": ("RTHI", "RKNE"),
-    "right_shank": ("RTIB", "RANK"),
-    "right_foot": ("RTOE",),
-}
-"""Markers each segment needs (besides those of its proximal segments); the pelvis also needs
-SACR or both LPSI and RPSI; a static trial also needs LHEE / RHEE."""
-
-QUALISYS_CAST_MAP: dict[str, str] = {
-    "L_IAS": "LASI", "R_IAS": "RASI", "L_IPS": "LPSI", "R_IPS": "RPSI",
-    "L_FLE": "LKNE", "R_FLE": "RKNE", "L_FAL": "LANK", "R_FAL": "RANK",
-    "L_FCC": "LHEE", "R_FCC": "RHEE", "L_FM2": "LTOE", "R_FM2": "RTOE",
-    "L_WAND1": "LTHI", "R_WAND1": "RTHI", "L_WAND2": "LTIB", "R_WAND2": "RTIB",
-    "L_FME": "LKNM", "R_FME": "RKNM", "L_TAM": "LMED", "R_TAM": "RMED",
-}
-"""An example label map (Qualisys CAST names -> CGM names). L_FM2 is not in every CAST set;
-map another forefoot marker to LTOE if so."""
+SIDES: tuple[tuple[str, str, float], ...] = (("left", "L", 1.0), ("right", "R", -1.0))
 
 
-def _markers(trial: Trial, label_map: Mapping[str, str] | None) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-    rename = dict(label_map or {})
-    for i, lab in enumerate(trial.markers.labels):
-        name = rename.get(lab, lab)
-        if name not in out or lab in rename:
-            out[name] = np.asarray(trial.markers.positions[:, i, :], dtype=float)
+# --- marker sets ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MarkerSet:
+    """A lab convention: ``labels`` maps the lab's marker labels to CGM names; ``signature`` are
+    labels typical of the convention, used to detect it (compared case- and space-insensitively);
+    ``medial``: the convention has medial knee/ankle markers and metatarsal heads (error messages
+    then name them as the alternatives to the wands and the toe marker)."""
+
+    name: str
+    description: str
+    labels: Mapping[str, str]
+    signature: tuple[str, ...]
+    medial: bool = False
+
+
+def _sided(pairs: Mapping[str, str], left: str, right: str) -> dict[str, str]:
+    """Expand {"{s}IAS": "ASI"} to both sides: lab prefix/suffix templates with ``{s}``."""
+    out = {}
+    for lab, cgm in pairs.items():
+        out[lab.format(s=left)] = "L" + cgm
+        out[lab.format(s=right)] = "R" + cgm
     return out
 
 
-def check_markers(m: Mapping[str, np.ndarray], *, static: bool = False) -> None:
-    """Raise MissingMarkersError listing, per segment, the CGM markers absent from ``m``."""
+_CGM = ("ASI", "PSI", "THI", "KNE", "TIB", "ANK", "HEE", "TOE")
+MARKER_SETS: dict[str, MarkerSet] = {
+    "cgm1": MarkerSet(
+        "cgm1", "Plug-in Gait / CGM1 lower body (Vicon names)",
+        {**{s + c: s + c for s in "LR" for c in _CGM}, "SACR": "SACR",
+         **{s + c: s + c for s in "LR" for c in ("KNM", "MED", "FMH", "VMH")}},
+        ("LASI", "RASI", "LTHI", "RTHI", "LKNE", "RKNE", "LTIB", "RTIB", "LANK", "RANK", "LTOE", "RTOE"),
+    ),
+    "helen_hayes": MarkerSet(
+        "helen_hayes", "Helen Hayes / Motion Analysis (MAC): VSAC sacrum, SHA shank wand",
+        {**{s + c: s + c for s in "LR" for c in ("ASI", "THI", "KNE", "ANK", "HEE", "TOE")},
+         "VSAC": "SACR", "SACR": "SACR", "LSHA": "LTIB", "RSHA": "RTIB"},
+        ("LASI", "RASI", "VSAC", "LTHI", "RTHI", "LKNE", "RKNE", "LSHA", "RSHA", "LANK", "RANK"),
+    ),
+    "isb_cast": MarkerSet(
+        "isb_cast",
+        "ISB / CAST anatomical landmarks (Qualisys PAF): IAS, IPS, FLE, FME, FAL, TAM, FCC, FM1, FM5",
+        _sided({"{s}_IAS": "ASI", "{s}_IPS": "PSI", "{s}_FLE": "KNE", "{s}_FME": "KNM", "{s}_FAL": "ANK",
+                "{s}_TAM": "MED", "{s}_FCC": "HEE", "{s}_FM1": "FMH", "{s}_FM5": "VMH", "{s}_FM2": "TOE",
+                "{s}_WAND1": "THI", "{s}_WAND2": "TIB"}, "L", "R"),
+        ("L_IAS", "R_IAS", "L_IPS", "R_IPS", "L_FLE", "R_FLE", "L_FME", "R_FME", "L_FAL", "R_FAL",
+         "L_TAM", "R_TAM", "L_FCC", "R_FCC", "L_FM1", "R_FM1", "L_FM5", "R_FM5"),
+        medial=True,
+    ),
+    "bts_davis": MarkerSet(
+        "bts_davis",
+        "Davis (1991) protocol, BTS names (lower case with spaces); 'met' = fifth metatarsal head",
+        {**_sided({"{s} asis": "ASI", "{s} bar 1": "THI", "{s} knee 1": "KNE", "{s} bar 2": "TIB",
+                   "{s} mall": "ANK", "{s} heel": "HEE", "{s} met": "TOE"}, "l", "r"), "sacrum": "SACR"},
+        ("sacrum", "l asis", "r asis", "l bar 1", "r bar 1", "l knee 1", "r knee 1", "l bar 2", "r bar 2",
+         "l mall", "r mall", "l heel", "r heel", "l met", "r met"),
+    ),
+}
+"""Built-in lab conventions, detected from a trial's labels (:func:`detect_marker_set`)."""
+
+QUALISYS_CAST_MAP: dict[str, str] = dict(MARKER_SETS["isb_cast"].labels)
+"""The ISB/CAST map as a plain label map (kept for callers of the earlier example)."""
+
+
+def _norm(label: str) -> str:
+    return " ".join(label.split()).casefold()
+
+
+def detect_marker_set(labels: Sequence[str]) -> MarkerSet | None:
+    """The built-in set whose signature labels are most completely present (at least 60 %), else None.
+
+    Ties go to the earlier set in MARKER_SETS (cgm1 first)."""
+    have = {_norm(lab) for lab in labels}
+    best, best_score = None, 0.6
+    for ms in MARKER_SETS.values():
+        score = sum(_norm(s) in have for s in ms.signature) / len(ms.signature)
+        if score > best_score:
+            best, best_score = ms, score
+    return best
+
+
+def resolve_labels(
+    labels: Sequence[str], *, label_map: Mapping[str, str] | None = None, marker_set: str = "auto"
+) -> tuple[str, dict[str, str]]:
+    """(name of the set used, {lab label -> CGM name}) for a trial's labels.
+
+    marker_set: "auto" (detected; "none" if nothing matches: labels are taken as CGM names), a
+    key of MARKER_SETS, or "none". label_map: the user's lab label -> CGM name, applied over the
+    set's names (exact label first, then case/space-insensitive); a CGM name the user assigns
+    is not also taken from the built-in map.
+    """
+    if marker_set == "auto":
+        found = detect_marker_set(labels)
+        name = found.name if found else "none"
+    elif marker_set in MARKER_SETS or marker_set == "none":
+        name = marker_set
+    else:
+        raise ParameterError("marker_set", f"unknown marker set {marker_set!r}; known: "
+                             + ", ".join(["auto", "none", *MARKER_SETS]))
+    builtin = {_norm(k): v for k, v in MARKER_SETS[name].labels.items()} if name != "none" else {}
+    user = dict(label_map or {})
+    user_norm = {_norm(k): v for k, v in user.items()}
+    for k, v in user.items():
+        if not isinstance(k, str) or not isinstance(v, str):
+            raise ParameterError("label_map", "expected marker label -> CGM name strings")
+    mapping: dict[str, str] = {}
+    for lab in labels:
+        if lab in user:
+            mapping[lab] = user[lab]
+        elif _norm(lab) in user_norm:
+            mapping[lab] = user_norm[_norm(lab)]
+    taken = set(mapping.values())
+    for lab in labels:
+        if lab not in mapping:
+            target = builtin.get(_norm(lab), lab)
+            if target not in taken:
+                mapping[lab] = target
+    if user:
+        name = f"{name}+label_map" if name != "none" else "label_map"
+    return name, mapping
+
+
+@dataclass(frozen=True)
+class _Named:
+    """Markers by CGM name, (n, 3) m each, and the lab label each came from (for messages)."""
+
+    pos: dict[str, np.ndarray]
+    lab: dict[str, str]
+    set_name: str
+    virtual: dict[str, str]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.pos
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.pos[name]
+
+    @property
+    def base(self) -> MarkerSet | None:
+        return MARKER_SETS.get(self.set_name.split("+")[0])
+
+    def label(self, name: str) -> str:
+        """A CGM name as the lab would know it: "r mall (RANK)"; the CGM name alone if the same."""
+        lab = self.lab.get(name)
+        if lab is None and self.base is not None:
+            inverse = {v: k for k, v in self.base.labels.items()}
+            lab = inverse.get(name)
+        return name if lab is None or lab == name else f"{lab} ({name})"
+
+
+def named_markers(trial: Trial, *, label_map: Mapping[str, str] | None = None,
+                  marker_set: str = "auto") -> _Named:
+    """The trial's markers under CGM names; a TOE missing is the midpoint of FMH and VMH."""
+    name, mapping = resolve_labels(trial.markers.labels, label_map=label_map, marker_set=marker_set)
+    pos: dict[str, np.ndarray] = {}
+    lab: dict[str, str] = {}
+    for i, label in enumerate(trial.markers.labels):
+        cgm = mapping.get(label)
+        if cgm is not None and cgm not in pos:
+            pos[cgm] = np.asarray(trial.markers.positions[:, i, :], dtype=float)
+            lab[cgm] = label
+    virtual = {}
+    for s in "LR":
+        if s + "TOE" not in pos and s + "FMH" in pos and s + "VMH" in pos:
+            pos[s + "TOE"] = 0.5 * (pos[s + "FMH"] + pos[s + "VMH"])
+            virtual[s + "TOE"] = "midpoint of first and fifth metatarsal heads"
+    return _Named(pos, lab, name, virtual)
+
+
+def check_markers(m: _Named | Mapping[str, np.ndarray], *, static: bool = False) -> None:
+    """Raise MissingMarkersError listing, per segment, the markers absent (lab names where known).
+
+    Thigh: KNE and (KNM or THI); shank: ANK and (MED or TIB); foot: TOE (or FMH and VMH), and
+    HEE for a static trial; pelvis: LASI, RASI and (SACR or LPSI and RPSI).
+    """
+    if not isinstance(m, _Named):
+        m = _Named(dict(m), {}, "none", {})
+    lab = m.label
+    alternatives = m.base is not None and m.base.medial
     missing: dict[str, list[str]] = {}
-    for seg, labels in REQUIRED.items():
-        need = list(labels)
-        if seg == "pelvis" and "SACR" not in m:
-            need += ["LPSI", "RPSI"]
-        if static and seg.endswith("foot"):
-            need.append(seg[0].upper() + "HEE")
-        gone = [lab for lab in need if lab not in m]
-        if seg == "pelvis" and "SACR" not in m and any(x in gone for x in ("LPSI", "RPSI")):
-            gone = [g for g in gone if g not in ("LPSI", "RPSI")] + ["SACR (or LPSI and RPSI)"]
-        if gone:
-            missing[seg] = gone
+    gone = [lab(x) for x in ("LASI", "RASI") if x not in m]
+    if "SACR" not in m and not ("LPSI" in m and "RPSI" in m):
+        gone.append(f"{lab('SACR')} (or {lab('LPSI')} and {lab('RPSI')})")
+    if gone:
+        missing["pelvis"] = gone
+    for side, s, _ in SIDES:
+        need = {
+            "thigh": [s + "KNE"] + ([] if s + "KNM" in m else [s + "THI"]),
+            "shank": [s + "ANK"] + ([] if s + "MED" in m else [s + "TIB"]),
+            "foot": [s + "TOE"] + ([s + "HEE"] if static else []),
+        }
+        for seg, labels in need.items():
+            gone = [lab(x) for x in labels if x not in m]
+            for alt, medial in ((s + "THI", s + "KNM"), (s + "TIB", s + "MED")):
+                if alternatives and lab(alt) in gone:
+                    gone[gone.index(lab(alt))] = f"{lab(alt)} (or {lab(medial)})"
+            toe = lab(s + "TOE")
+            if alternatives and toe in gone:
+                gone[gone.index(toe)] = f"{toe} (or {lab(s + 'FMH')} and {lab(s + 'VMH')})"
+            if gone:
+                missing[f"{side}_{seg}"] = gone
     if missing:
         raise MissingMarkersError(missing)
 
@@ -104,15 +267,16 @@ def _positive(value: float | None, name: str) -> float | None:
 
 
 def anthropometrics(
-    m: Mapping[str, np.ndarray], subject: Subject
+    m: _Named | Mapping[str, np.ndarray], subject: Subject
 ) -> tuple[dict[str, float], dict[str, float]]:
     """The lengths the model needs, m, and the subset that was assumed or measured from markers.
 
     Defaults: marker diameter 14 mm (PiG); inter-ASIS distance measured from the markers; leg
     length from height (0.491·H, Winter 2009 segment proportions) or, without height, measured
     as |ASI - KNE| + |KNE - ANK|; ASIS-trochanter distance 0.1288·leg - 48.56 mm (Davis 1991).
-    Knee or ankle width: measured between lateral and medial markers (LKNM, LMED) if present,
-    else ParameterError (no published regression).
+    Knee or ankle width: measured as the lateral-medial marker distance minus one marker diameter
+    (KNE-KNM, ANK-MED) where the medial marker exists (the joint centre is then their midpoint
+    and the width is only reported); else given, else ParameterError (no published regression).
     """
     val: dict[str, float] = {}
     assumed: dict[str, float] = {}
@@ -127,28 +291,31 @@ def anthropometrics(
     put("marker_diameter_m", d, MARKER_DIAMETER_DEFAULT_M)
     put("inter_asis_m", _positive(subject.inter_asis_m, "inter_asis_m"), _median_norm(m["LASI"] - m["RASI"]))
     height = _positive(subject.height_m, "height_m")
-    for side, s in (("left", "L"), ("right", "R")):
+    for side, s, _ in SIDES:
         given = _positive(getattr(subject, f"leg_length_{side}_m"), f"leg_length_{side}_m")
         if height is not None:
             default = LEG_LENGTH_PER_HEIGHT * height
         else:
             default = _median_norm(m[s + "ASI"] - m[s + "KNE"]) + _median_norm(m[s + "KNE"] - m[s + "ANK"])
         put(f"leg_length_{side}_m", given, default)
-        for part, medial in (("knee", s + "KNM"), ("ankle", s + "MED")):
+        for part, lateral, medial in (("knee", s + "KNE", s + "KNM"), ("ankle", s + "ANK", s + "MED")):
             key = f"{part}_width_{side}_m"
             w = _positive(getattr(subject, key), key)
-            lateral = s + ("KNE" if part == "knee" else "ANK")
-            measured = None
             if medial in m:
                 measured = _median_norm(m[lateral] - m[medial]) - val["marker_diameter_m"]
-            put(key, w, measured)
-            if key not in val:
+                if w is None or not np.isfinite(measured):
+                    put(key, None, measured)
+                else:
+                    val[key] = w
+            else:
+                put(key, w, None)
+            if key not in val and medial not in m:
                 raise ParameterError(key, f"{part} width is not given and there is no medial {part} marker "
                                      f"({medial}); no published regression exists to assume it")
     return val, assumed
 
 
-def pelvis_axes(m: Mapping[str, np.ndarray]) -> np.ndarray:
+def pelvis_axes(m: _Named | Mapping[str, np.ndarray]) -> np.ndarray:
     """(n, 3, 3) pelvis axes (x anterior, y left, z up) from ASIS and SACR / mid-PSIS."""
     sacrum = m["SACR"] if "SACR" in m else 0.5 * (m["LPSI"] + m["RPSI"])
     mid_asis = 0.5 * (m["LASI"] + m["RASI"])
@@ -159,7 +326,7 @@ def pelvis_axes(m: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def davis_hip_centres(
-    m: Mapping[str, np.ndarray], axes: np.ndarray, val: Mapping[str, float], subject: Subject
+    m: _Named | Mapping[str, np.ndarray], axes: np.ndarray, val: Mapping[str, float], subject: Subject
 ) -> dict[str, np.ndarray]:
     """Hip joint centres (n, 3) m by Davis et al. (1991), as implemented in Plug-in Gait.
 
@@ -174,7 +341,7 @@ def davis_hip_centres(
     r = 0.5 * val["marker_diameter_m"] * mm
     origin = 0.5 * (m["LASI"] + m["RASI"])
     out = {}
-    for side, sign in (("left", 1.0), ("right", -1.0)):
+    for side, _, sign in SIDES:
         at = val.get(f"asis_trochanter_{side}_m")
         a = at * mm if at else 0.1288 * val[f"leg_length_{side}_m"] * mm - 48.56
         x = (-a - r) * np.cos(DAVIS_BETA_RAD) + c * np.cos(DAVIS_THETA_RAD) * np.sin(DAVIS_BETA_RAD)
@@ -233,48 +400,93 @@ def uncorrected_foot(ajc: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -
     return frame_from_z_y(ajc - toe, ankle_axes[:, :, 1])
 
 
+def static_correction(plantar_flexion: float, rotation_offset: float, side_sign: float) -> np.ndarray:
+    """(3, 3) PiG's foot correction in the uncorrected foot: Rot(y, -SPF) · Rot(x, -side·SRO).
+
+    side_sign +1 left, -1 right (the rotation offset is mirrored; fitted on PiGKad_Motion:
+    the corrected foot then lies within 0.2° (left) / 0.3° (right) of PiG's stored foot)."""
+    return _rot_axis(1, -plantar_flexion) @ _rot_axis(0, -side_sign * rotation_offset)
+
+
+def anatomical_foot(heel: np.ndarray, toe: np.ndarray, first: np.ndarray, fifth: np.ndarray,
+                    side_sign: float) -> np.ndarray:
+    """(n, 3, 3) our foot axes from foot markers alone: x = toe - heel, y along first -> fifth
+    metatarsal head (left) / fifth -> first (right), made orthogonal to x, z = x × y (up).
+
+    heel: calcaneus, toe: mid metatarsal heads, first/fifth: metatarsal heads; (n, 3) m."""
+    ex = _unit(toe - heel)
+    lat = side_sign * (fifth - first)
+    ez = _unit(np.cross(ex, lat))
+    return np.stack([ex, np.cross(ez, ex), ez], axis=2)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, v / n, np.nan)
+
+
 def static_offsets_from_trial(static: Trial, *, label_map: Mapping[str, str] | None = None,
-                              subject: Subject | None = None) -> dict[str, float]:
-    """PiG static foot offsets, rad, from a static standing trial: for each side the Y-X Cardan
-    angles [plantar flexion, rotation offset] between the uncorrected foot (TOE -> AJC) and the
-    foot with z along TOE -> HEE (medians over the static frames)."""
-    m = _markers(static, label_map)
+                              subject: Subject | None = None, marker_set: str = "auto") -> dict[str, float]:
+    """PiG static foot offsets, rad, from a static standing trial, per side
+    ``{side}_static_plantar_flexion`` and ``{side}_static_rotation_offset``.
+
+    The Y-X Cardan angles of the foot with z_PiG along TOE -> HEE relative to the uncorrected
+    foot (AJC -> TOE), both with y from the ankle axis, signed as :func:`static_correction`
+    (medians over the static frames). The static chain uses the static trial's own subject
+    values (e.g. PiG's KAD ThighRotation / ShankRotation) overridden by ``subject``. Checked on
+    PiGKad_Calibration against PiG's stored StaticPlantFlex / StaticRotOff (docs/kinematics.md).
+    """
+    m = named_markers(static, label_map=label_map, marker_set=marker_set)
     check_markers(m, static=True)
-    chain = _leg_chain(m, _merged_subject(static, subject), {})
+    subj = _merged_subject(static, subject)
+    chain = _leg_chain(m, subj, subj.static_offsets_rad)
     out = {}
-    for side, s in (("left", "L"), ("right", "R")):
+    for side, s, sign in SIDES:
         unc = uncorrected_foot(chain[side]["ajc"], m[s + "TOE"], chain[side]["ankle_axes"])
         flat = frame_from_z_y(m[s + "HEE"] - m[s + "TOE"], chain[side]["ankle_axes"][:, :, 1])
         rel = np.einsum("nki,nkj->nij", unc, flat)
         beta = np.arctan2(rel[:, 0, 2], rel[:, 2, 2])
         alpha = np.arctan2(-rel[:, 1, 2], np.hypot(rel[:, 1, 0], rel[:, 1, 1]))
-        out[f"{side}_static_plantar_flexion"] = float(np.nanmedian(beta))
-        out[f"{side}_static_rotation_offset"] = float(np.nanmedian(alpha))
+        if not (np.isfinite(beta).any() and np.isfinite(alpha).any()):
+            raise MissingMarkersError({f"{side}_foot": ["no frame of the static trial has every marker"]})
+        out[f"{side}_static_plantar_flexion"] = float(-np.nanmedian(beta))
+        out[f"{side}_static_rotation_offset"] = float(-sign * np.nanmedian(alpha))
     return out
 
 
-def _leg_chain(m: Mapping[str, np.ndarray], subject: Subject, offsets: Mapping[str, float]) -> dict:
+def _leg_chain(m: _Named, subject: Subject, offsets: Mapping[str, float]) -> dict:
     val, assumed = anthropometrics(m, subject)
-    for side in ("left", "right"):
-        at = getattr(subject, f"asis_trochanter_{side}_m", None)
-        if at:
-            val[f"asis_trochanter_{side}_m"] = at
     axes = pelvis_axes(m)
     hips = davis_hip_centres(m, axes, val, subject)
     r = 0.5 * val["marker_diameter_m"]
-    out: dict = {"pelvis_axes": axes, "val": val, "assumed": assumed}
-    for side, s, sign in (("left", "L", 1.0), ("right", "R", -1.0)):
+    out: dict = {"pelvis_axes": axes, "val": val, "assumed": assumed, "methods": {}}
+    for side, s, sign in SIDES:
         hjc = hips[side]
-        thigh_rot = -sign * offsets.get(f"{side}_thigh_rotation", 0.0)
-        thi = rotate_about(m[s + "THI"], m[s + "KNE"], hjc, thigh_rot)
-        kjc = chord(thi, hjc, m[s + "KNE"], 0.5 * val[f"knee_width_{side}_m"] + r)
+        if s + "KNM" in m:
+            kjc = 0.5 * (m[s + "KNE"] + m[s + "KNM"])
+            out["methods"][f"{side}_knee"] = "midpoint of lateral and medial epicondyle markers"
+        else:
+            thigh_rot = -sign * offsets.get(f"{side}_thigh_rotation", 0.0)
+            thi = rotate_about(m[s + "THI"], m[s + "KNE"], hjc, thigh_rot)
+            kjc = chord(thi, hjc, m[s + "KNE"], 0.5 * val[f"knee_width_{side}_m"] + r)
+            out["methods"][f"{side}_knee"] = "chord (Plug-in Gait: thigh wand, knee width)"
         thigh = frame_from_z_y(hjc - kjc, sign * (m[s + "KNE"] - kjc))
-        shank_rot = -sign * offsets.get(f"{side}_shank_rotation", 0.0)
-        tib = rotate_about(m[s + "TIB"], m[s + "ANK"], kjc, shank_rot)
-        ajc = chord(tib, kjc, m[s + "ANK"], 0.5 * val[f"ankle_width_{side}_m"] + r)
+        if s + "MED" in m:
+            ajc = 0.5 * (m[s + "ANK"] + m[s + "MED"])
+            out["methods"][f"{side}_ankle"] = "midpoint of lateral and medial malleolus markers"
+        else:
+            shank_rot = -sign * offsets.get(f"{side}_shank_rotation", 0.0)
+            tib = rotate_about(m[s + "TIB"], m[s + "ANK"], kjc, shank_rot)
+            ajc = chord(tib, kjc, m[s + "ANK"], 0.5 * val[f"ankle_width_{side}_m"] + r)
+            out["methods"][f"{side}_ankle"] = "chord (Plug-in Gait: shank wand, ankle width)"
         ankle_axes = frame_from_z_y(kjc - ajc, sign * (m[s + "ANK"] - ajc))
         out[side] = {"hjc": hjc, "kjc": kjc, "ajc": ajc, "thigh": thigh, "ankle_axes": ankle_axes}
     return out
+
+
+_FOOT_KEYS = tuple(f"{s}_static_{k}" for s in ("left", "right")
+                   for k in ("plantar_flexion", "rotation_offset"))
 
 
 def poses_from_markers(
@@ -283,49 +495,70 @@ def poses_from_markers(
     label_map: Mapping[str, str] | None = None,
     static: Trial | None = None,
     subject: Subject | None = None,
+    marker_set: str = "auto",
 ) -> SegmentPoses:
     """Segment poses by the conventional gait model (see the module docstring).
 
     Static offsets (``subject.static_offsets_rad`` keys ``{side}_static_plantar_flexion``,
     ``{side}_static_rotation_offset``, ``{side}_thigh_rotation``, ``{side}_shank_rotation``,
     ``{side}_tibial_torsion``) come from the subject / the file's PROCESSING; missing foot
-    offsets are computed from ``static`` if given, else 0 (recorded in ``assumed``).
+    offsets are computed from ``static`` if given. Foot per side: PiG's foot with these offsets
+    if they are known; else the anatomical foot if the walking trial has HEE, FMH and VMH
+    (ISB sets); else PiG's foot with offsets 0 (recorded in ``assumed``).
+    marker_set: "auto" | a key of MARKER_SETS | "none" (see :func:`resolve_labels`).
     """
-    m = _markers(trial, label_map)
+    m = named_markers(trial, label_map=label_map, marker_set=marker_set)
     check_markers(m)
     subj = _merged_subject(trial, subject)
     offsets = dict(subj.static_offsets_rad)
     offset_assumed: dict[str, float] = {}
-    foot_keys = [f"{s}_static_{k}" for s in ("left", "right") for k in ("plantar_flexion", "rotation_offset")]
-    if static is not None and any(k not in offsets for k in foot_keys):
-        computed = static_offsets_from_trial(static, label_map=label_map, subject=subject)
-        for k in foot_keys:
+    from_static: set[str] = set()
+    if static is not None and any(k not in offsets for k in _FOOT_KEYS):
+        computed = static_offsets_from_trial(static, label_map=label_map, subject=subject,
+                                             marker_set=marker_set)
+        for k in _FOOT_KEYS:
             if k not in offsets:
                 offsets[k] = offset_assumed[k] = computed[k]
-    for side in ("left", "right"):
-        for k in ("static_plantar_flexion", "static_rotation_offset", "thigh_rotation", "shank_rotation",
-                  "tibial_torsion"):
-            key = f"{side}_{k}"
-            if key not in offsets:
+                from_static.add(k)
+    for key, value in offsets.items():
+        if not np.isfinite(value):
+            raise ParameterError(f"static_offsets_rad.{key}", "must be a finite angle in rad")
+    for side, s, _ in SIDES:  # PiG's KAD wand rotations act on the chord construction only
+        for part, medial in (("thigh", "KNM"), ("shank", "MED")):
+            key = f"{side}_{part}_rotation"
+            if s + medial not in m and key not in offsets:
                 offsets[key] = offset_assumed[key] = 0.0
-            elif not np.isfinite(offsets[key]):
-                raise ParameterError(f"static_offsets_rad.{key}", "must be a finite angle in rad")
     chain = _leg_chain(m, subj, offsets)
+    methods: dict[str, str] = {"marker_set": m.set_name, **chain["methods"]}
+    methods.update({k: v for k, v in m.virtual.items()})
     poses: dict[str, Pose] = {}
     centres: dict[str, np.ndarray] = {}
     distal: dict[str, np.ndarray] = {}
     torsion: dict[str, float] = {}
     hip_mid = 0.5 * (chain["left"]["hjc"] + chain["right"]["hjc"])
     poses["pelvis"] = Pose(origin=hip_mid, rotation=chain["pelvis_axes"])
-    for side, s in (("left", "L"), ("right", "R")):
+    methods["hip"] = "Davis et al. (1991) regression, Plug-in Gait constants"
+    for side, s, sign in SIDES:
         c = chain[side]
-        tau = offsets[f"{side}_tibial_torsion"]
+        key_t = f"{side}_tibial_torsion"
+        if key_t not in offsets:
+            offsets[key_t] = offset_assumed[key_t] = 0.0
+        tau = offsets[key_t]
         torsion[side] = tau
         shank = c["ankle_axes"] @ _rot_axis(2, -tau)
-        unc = uncorrected_foot(c["ajc"], m[s + "TOE"], c["ankle_axes"])
-        corr = _rot_axis(1, -offsets[f"{side}_static_plantar_flexion"]) @ _rot_axis(
-            0, offsets[f"{side}_static_rotation_offset"])
-        foot = unc @ corr @ PIG_FOOT_TO_OURS
+        spf, sro = f"{side}_static_plantar_flexion", f"{side}_static_rotation_offset"
+        if spf not in offsets and sro not in offsets and all(s + x in m for x in ("HEE", "FMH", "VMH")):
+            foot = anatomical_foot(m[s + "HEE"], m[s + "TOE"], m[s + "FMH"], m[s + "VMH"], sign)
+            methods[f"{side}_foot"] = "anatomical: calcaneus -> mid metatarsal heads, y along them"
+        else:
+            for k in (spf, sro):
+                if k not in offsets:
+                    offsets[k] = offset_assumed[k] = 0.0
+            src = "static trial" if spf in from_static else (
+                "subject" if spf in subj.static_offsets_rad else "nowhere (0 assumed)")
+            unc = uncorrected_foot(c["ajc"], m[s + "TOE"], c["ankle_axes"])
+            foot = unc @ static_correction(offsets[spf], offsets[sro], sign) @ PIG_FOOT_TO_OURS
+            methods[f"{side}_foot"] = f"Plug-in Gait: ankle -> toe with static offsets from {src}"
         poses[f"{side}_thigh"] = Pose(origin=c["hjc"], rotation=c["thigh"])
         poses[f"{side}_shank"] = Pose(origin=c["kjc"], rotation=shank)
         poses[f"{side}_foot"] = Pose(origin=c["ajc"], rotation=foot)
@@ -338,4 +571,5 @@ def poses_from_markers(
     for p in poses.values():
         valid &= np.all(np.isfinite(p.origin), axis=1) & np.all(np.isfinite(p.rotation), axis=(1, 2))
     assumed = {**chain["assumed"], **{f"static_offsets_rad.{k}": v for k, v in offset_assumed.items()}}
-    return SegmentPoses(poses, centres, distal, "markers", assumed, valid, torsion)
+    return SegmentPoses(poses, centres, distal, "markers", assumed, valid, torsion,
+                        marker_set=m.set_name, methods=methods)
