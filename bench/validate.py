@@ -13,18 +13,30 @@ import platform
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.analysis import AnalysisOptions, Result, analyze, run_state, run_variant  # noqa: E402
+from core.analysis import (  # noqa: E402
+    PIG_PLANE_SIGN,
+    AnalysisOptions,
+    Result,
+    analyze,
+    central_differences,
+    run_state,
+    run_variant,
+)
 from core.demo import exact_state, make_demo  # noqa: E402
-from core.filtering import FilterSpec  # noqa: E402
+from core.filtering import FilterSpec, smooth_derivatives  # noqa: E402
+from core.forceplates import assign_plates, foot_wrenches  # noqa: E402
+from core.frames import segment_poses  # noqa: E402
 from core.io.c3d import read_c3d  # noqa: E402
 from core.io.c3d_write import demo_to_c3d_bytes  # noqa: E402
-from core.trial import Subject  # noqa: E402
+from core.segments import segment_parameters  # noqa: E402
+from core.trial import Subject, Trial  # noqa: E402
 from core.whatif import preset  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "c3d"
@@ -63,11 +75,11 @@ def agreement(ours: np.ndarray, ref: np.ndarray, sel: np.ndarray) -> tuple[float
     return r, float(np.sqrt(np.mean((a - b) ** 2))), n
 
 
-def pig_table(name: str, mass: float | None, frames: str, filt: FilterSpec) -> list[dict]:
+def pig_table(name: str, mass: float | None, frames: Any, filt: FilterSpec) -> list[dict]:
     trial = read_c3d(DATA / name, plate_filter=filt)
     subject = Subject(mass_kg=mass) if mass else None
     result = analyze(trial, subject=subject, options=AnalysisOptions(frames=frames, filter=filt))
-    rows = []
+    rows: list[dict] = []
     ref = result.reference
     if ref is None:
         return rows
@@ -78,6 +90,7 @@ def pig_table(name: str, mass: float | None, frames: str, filt: FilterSpec) -> l
             theirs = ref["sides"].get(side, {}).get("moments_nm_per_kg", {}).get(joint)
             if theirs is None:
                 continue
+            theirs = np.asarray(theirs) * np.asarray(PIG_PLANE_SIGN)  # onto our planes
             for k, plane in enumerate(PLANES):
                 for phase, sel in (("stance", stance), ("swing", ~stance)):
                     r, rmse, n = agreement(ours[:, k], np.asarray(theirs)[:, k], sel)
@@ -151,6 +164,261 @@ def findings(name: str = "PiGKad_Motion.c3d") -> list[str]:
     return out
 
 
+# --------------------------------------------------------------------------- why the hip differed
+
+
+def _run(name: str, mass: float | None, frames: Any, derivatives: Any = "auto",
+         params: dict | None = None, moment_frame: Any = "distal") -> tuple[Trial, Result]:
+    none = FilterSpec(method="none")
+    trial = read_c3d(DATA / name, plate_filter=none)
+    subject = Subject(mass_kg=mass) if mass else None
+    opts = AnalysisOptions(frames=frames, filter=none, derivatives=derivatives, params=params,
+                           moment_frame=moment_frame)
+    return trial, analyze(trial, subject=subject, options=opts)
+
+
+def _pig(result: Result, side: str, joint: str) -> np.ndarray:
+    """PiG's stored moment mapped onto our planes (reference.plane_sign)."""
+    ref = result.reference
+    assert ref is not None
+    return np.asarray(ref["sides"][side]["moments_nm_per_kg"][joint]) * np.asarray(PIG_PLANE_SIGN)
+
+
+def _rr(ours: np.ndarray, ref: np.ndarray, sel: np.ndarray) -> str:
+    r, rmse, _ = agreement(ours, ref, sel)
+    return f"{r:.3f} / {rmse:.3f}"
+
+
+def derivative_table() -> list[str]:
+    lines = ["| file | frames | derivatives | side | hip stance | hip swing | knee stance | knee swing | "
+             "ankle stance | ankle swing |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, mass, frames in (("PiGKad_Motion.c3d", None, "file"), ("PiGKad_Motion.c3d", None, "markers"),
+                               ("PlugInC3D.c3d", 66.6, "file")):
+        for deriv, label in (("filter", "interpolating quintic spline (before)"),
+                             ("central", "central differences (now)")):
+            _, res = _run(name, mass, frames, deriv)
+            for side in ("left", "right"):
+                st = stance_mask(res, side)
+                cells = []
+                for joint in JOINTS:
+                    ours = res.sides[side].moments_nm_per_kg[joint][:, 0]
+                    ref = _pig(res, side, joint)[:, 0]
+                    cells += [_rr(ours, ref, st), _rr(ours, ref, ~st)]
+                lines.append(f"| {name} | {frames} | {label} | {side} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _fd(x: np.ndarray, rate: float, method: str) -> tuple[np.ndarray, np.ndarray]:
+    if method == "central":
+        return central_differences(x, rate)
+    _, v, a = smooth_derivatives(x, rate, FilterSpec(method="none"))
+    return v, a
+
+
+def _omega(rot: np.ndarray, rate: float, method: str) -> tuple[np.ndarray, np.ndarray]:
+    """Lab angular velocity and acceleration of rotations (n, 3, 3): skew(ω) = Ṙ Rᵀ."""
+    rd = _fd(rot.reshape(len(rot), 9), rate, method)[0].reshape(-1, 3, 3)
+    w = np.einsum("nij,nkj->nik", rd, rot)
+    omega = 0.5 * np.stack([w[:, 2, 1] - w[:, 1, 2], w[:, 0, 2] - w[:, 2, 0], w[:, 1, 0] - w[:, 0, 1]], 1)
+    return omega, _fd(omega, rate, method)[0]
+
+
+def hip_parts(trial: Trial, result: Result, side: str, method: str) -> dict[str, np.ndarray]:
+    """Independent bottom-up Newton-Euler in the lab from the measured poses: the internal hip
+    moment (N·m/kg, about the hip centre, thigh frame, sagittal = +My) split into the ground
+    reaction term and each segment's gravity, linear-inertia (m r × a) and rotational terms."""
+    poses = segment_poses(trial, source="file")
+    loads = foot_wrenches(trial, assign_plates(trial))[side]  # type: ignore[index]
+    st = result.state
+    toes = {f"{s}_foot": st.offsets[f"{s}_toe"] for s in ("left", "right")}
+    inert = segment_parameters(st.mass_kg, st.lengths, height_m=st.height_m, distal_m=toes)
+    hip = poses.joint_centres[f"{side}_hip"]
+    force = np.nan_to_num(loads.force)
+    arm = np.where(np.isfinite(loads.cop), loads.cop - hip, 0.0)
+    parts = {"ground reaction": -(np.cross(arm, force) + np.nan_to_num(loads.free_moment))}
+    g = np.array([0.0, 0.0, -9.81])
+    for seg in ("foot", "shank", "thigh"):
+        pose, si = poses.poses[f"{side}_{seg}"], inert[f"{side}_{seg}"]
+        com = pose.origin + np.einsum("nij,j->ni", pose.rotation, si.com_m)
+        acc = _fd(com, trial.rate_hz, method)[1]
+        w, dw = _omega(pose.rotation, trial.rate_hz, method)
+        i_lab = np.einsum("nij,jk,nlk->nil", pose.rotation, si.inertia_kgm2, pose.rotation)
+        iw = np.einsum("nij,nj->ni", i_lab, w)
+        parts[f"{seg} gravity"] = si.mass_kg * np.cross(com - hip, -g)
+        parts[f"{seg} m r×a"] = si.mass_kg * np.cross(com - hip, acc)
+        parts[f"{seg} Iα + ω×Iω"] = np.einsum("nij,nj->ni", i_lab, dw) + np.cross(w, iw)
+    parts["total"] = sum(parts.values())
+    thigh = poses.poses[f"{side}_thigh"].rotation
+    return {k: np.einsum("nji,nj->ni", thigh, v)[:, 1] / st.mass_kg for k, v in parts.items()}
+
+
+def decomposition_table() -> list[str]:
+    trial, res = _run("PiGKad_Motion.c3d", None, "file")
+    lines = ["| side | derivatives | part | RMS stance | RMS swing |", "|---|---|---|---|---|"]
+    for side in ("left", "right"):
+        st = stance_mask(res, side)
+        ref = _pig(res, side, "hip")[:, 0]
+        for method in ("spline", "central"):
+            parts = hip_parts(trial, res, side, method)
+            for k, v in parts.items():
+                lines.append(f"| {side} | {method} | {k} | {np.sqrt(np.nanmean(v[st] ** 2)):.3f} | "
+                             f"{np.sqrt(np.nanmean(v[~st] ** 2)):.3f} |")
+            tot = parts["total"]
+            lines.append(f"| {side} | {method} | **total vs PiG r / RMSE** | {_rr(tot, ref, st)} | "
+                         f"{_rr(tot, ref, ~st)} |")
+        ours = res.sides[side].moments_nm_per_kg["hip"][:, 0]
+        tot = hip_parts(trial, res, side, "central")["total"]
+        ok = np.isfinite(ours) & np.isfinite(tot)
+        lines.append(f"| {side} | central | chain (RNEA) minus bottom-up, RMS | "
+                     f"{np.sqrt(np.mean((ours - tot)[ok & st] ** 2)):.3f} | "
+                     f"{np.sqrt(np.mean((ours - tot)[ok & ~st] ** 2)):.3f} |")
+    return lines
+
+
+def sample_instant_table() -> list[str]:
+    """PiG's GroundReactionForce (N/kg × mass) against the plate at a given analog sample of each frame."""
+    lines = ["| file | plate | first sample | centre sample | mean of the frame | last sample |",
+             "|---|---|---|---|---|---|"]
+    for name, mass in PIG_FILES.items():
+        trial = read_c3d(DATA / name, plate_filter=FilterSpec(method="none"))
+        m = mass or float(trial.subject.mass_kg or 0.0)
+        spf, n = trial.analog.samples_per_frame if trial.analog else 1, trial.n_frames
+        plate_side = {1: "R", 2: "L"}
+        for plate in trial.plates:
+            pig = trial.model_outputs[plate_side[plate.index] + "GroundReactionForce"].values * m
+            on = np.all(np.isfinite(pig), axis=1) & (pig[:, 2] > 20.0)
+            f = plate.at_analog.force[: n * spf].reshape(n, spf, 3)
+            cells = []
+            for fc in (f[:, 0], f[:, spf // 2], f.mean(axis=1), f[:, -1]):
+                e = np.sqrt(np.mean((fc[on] - pig[on]) ** 2, axis=0))
+                cells.append(" / ".join(f"{v:.1f}" for v in e))
+            lines.append(f"| {name} | {plate.index} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def frame_table() -> list[str]:
+    lines = ["| moment resolved in | left stance | left swing | right stance | right swing |",
+             "|---|---|---|---|---|"]
+    for frame in ("distal", "proximal", "lab"):
+        _, res = _run("PiGKad_Motion.c3d", None, "file", moment_frame=frame)
+        cells = []
+        for side in ("left", "right"):
+            st = stance_mask(res, side)
+            v = res.sides[side].moments_nm_per_kg["hip"]
+            ours = v[:, 0] if frame == "distal" else v[:, 1]  # distal: clinical planes; else raw (x, y, z)
+            ref = _pig(res, side, "hip")[:, 0]
+            cells += [_rr(ours, ref, st), _rr(ours, ref, ~st)]
+        lines.append(f"| {'thigh (distal)' if frame == 'distal' else frame} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def inertia_table() -> list[str]:
+    def doubled(kind: str, radii: tuple[float, float, float]) -> dict:
+        return {"radii_fraction": [2 ** 0.5 * radii[0], 2 ** 0.5 * radii[1], radii[2]]}
+
+    cases = [
+        ("Winter/Dempster (ours, default)", None),
+        ("point masses", {"inertia": False}),
+        ("de Leva (1996) male", {"table": "de_leva_male"}),
+        ("thigh and shank transverse inertia x2 (not adopted)", {"segments": {
+            f"{s}_{g}": doubled(g, r) for s in ("left", "right")
+            for g, r in (("thigh", (0.323, 0.323, 0.149)), ("shank", (0.302, 0.302, 0.103)))}}),
+    ]
+    lines = ["| segment parameters | hip stance | hip swing | knee stance | knee swing | "
+             "(left / right, r / RMSE) |",
+             "|---|---|---|---|---|---|"]
+    for label, params in cases:
+        _, res = _run("PiGKad_Motion.c3d", None, "file", params=params)
+        cells = []
+        for joint in ("hip", "knee"):
+            for phase in ("stance", "swing"):
+                parts = []
+                for side in ("left", "right"):
+                    st = stance_mask(res, side)
+                    sel = st if phase == "stance" else ~st
+                    parts.append(_rr(res.sides[side].moments_nm_per_kg[joint][:, 0],
+                                     _pig(res, side, joint)[:, 0], sel))
+                cells.append(" ; ".join(parts))
+        lines.append(f"| {label} | " + " | ".join(cells) + " | |")
+    return lines
+
+
+def sign_table() -> list[str]:
+    """Per side, joint and plane: RMSE of PiG's stored component against ours with sign +1 and -1."""
+    lines = ["| file | side | joint | plane | r (as stored) | RMSE sign +1 | RMSE sign -1 | PiG = |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, mass in PIG_FILES.items():
+        _, res = _run(name, mass, "file")
+        ref = res.reference
+        assert ref is not None
+        for side in ("left", "right"):
+            for joint in JOINTS:
+                ours = res.sides[side].moments_nm_per_kg[joint]
+                pig = np.asarray(ref["sides"][side]["moments_nm_per_kg"][joint])
+                ok = np.all(np.isfinite(ours), axis=1) & np.all(np.isfinite(pig), axis=1)
+                for k, plane in enumerate(PLANES):
+                    r = np.corrcoef(ours[ok, k], pig[ok, k])[0, 1]
+                    e = [np.sqrt(np.mean((s * ours[ok, k] - pig[ok, k]) ** 2)) for s in (1.0, -1.0)]
+                    sign = "+ ours" if e[0] < e[1] else "− ours"
+                    lines.append(f"| {name} | {side} | {joint} | {plane} | {r:+.3f} | {e[0]:.3f} | "
+                                 f"{e[1]:.3f} | {sign} |")
+    return lines
+
+
+def hip_figure(path: Path) -> str | None:
+    """PNG: PiG's hip sagittal moment against ours with both derivative estimators."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - optional
+        return None
+    _, before = _run("PiGKad_Motion.c3d", None, "markers", "filter")
+    _, now = _run("PiGKad_Motion.c3d", None, "markers", "central")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    t = now.state.time_s
+    for ax, side in zip(axes, ("left", "right"), strict=True):
+        st = stance_mask(now, side)
+        ax.fill_between(t, -2.2, 1.6, where=st, color="0.92", label="stance (plate)")
+        ax.plot(t, _pig(now, side, "hip")[:, 0], "k", lw=2, label="Plug-in Gait (stored)")
+        ax.plot(t, before.sides[side].moments_nm_per_kg["hip"][:, 0], "C3", lw=1,
+                label="ours, interpolating-spline derivatives (before)")
+        ax.plot(t, now.sides[side].moments_nm_per_kg["hip"][:, 0], "C0", lw=1.5,
+                label="ours, central differences (now)")
+        ax.set_title(f"{side} hip, sagittal (extensor +), marker frames")
+        ax.set_xlabel("time (s)")
+        ax.set_ylim(-2.2, 1.6)
+    axes[0].set_ylabel("N·m/kg")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def noise_line() -> str:
+    trial, res = _run("PiGKad_Motion.c3d", None, "file")
+    pel = segment_poses(trial, source="file").poses["pelvis"].origin
+    a_s = _fd(pel, trial.rate_hz, "spline")[1]
+    a_c = _fd(pel, trial.rate_hz, "central")[1]
+    return (f"Pelvis-origin acceleration RMS (x / y / z, m/s²) on PiGKad_Motion: interpolating spline "
+            f"{' / '.join(f'{v:.1f}' for v in np.sqrt(np.mean(a_s ** 2, axis=0)))}, central differences "
+            f"{' / '.join(f'{v:.1f}' for v in np.sqrt(np.mean(a_c ** 2, axis=0)))}.")
+
+
+def offset_motion_line() -> str:
+    _, res = _run("PiGKad_Motion.c3d", None, "file")
+    sd = {j: 1000 * float(np.nanmax(np.nanstd(p[0], axis=0))) for j, p in res.state.offset_motion.items()}
+    hips = max(v for j, v in sd.items() if j.endswith("hip"))
+    others = ", ".join(f"{j} {v:.1f}" for j, v in sd.items() if not j.endswith("hip"))
+    return (f"**Hip-centre accelerations.** PiG's hip centre is fixed in its pelvis: with the file's frames "
+            f"the hip centre's offset in the pelvis frame varies by at most {hips:.2f} mm (std over the "
+            f"trial), so the chain moves the hip exactly with PiG's pelvis; the knee and ankle centres move "
+            f"in their parent frames (largest std per axis, mm: {others}) and the chain follows them "
+            f"(rnea `offset_motion`), differentiated like q.")
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default=str(ROOT / "docs" / "validation.md"))
@@ -165,9 +433,12 @@ def main() -> int:
     lines += demo_check()
     lines += ["", "## 2. Against the Plug-in Gait moments stored in the files", "",
               "Our internal moments (N·m/kg, distal frame; sagittal extensor/plantarflexor +) against "
-              "PiG's stored X/Y/Z components (N·mm/kg / 1000). Stance = the foot's plate load > 20 N. "
-              "`none` = no extra smoothing (the data are already smoothed by Nexus), `spline` = "
-              "the paper's 6 Hz quintic spline.", "",
+              "PiG's stored X/Y/Z components (N·mm/kg / 1000) mapped onto our planes: X = sagittal, "
+              "Y = frontal, −Z = transverse (PiG's Z is + for an external rotator moment; section 2.1 "
+              "establishes the signs). Stance = the foot's plate load > 20 N. `none` = no extra "
+              "smoothing (the data are already smoothed by Nexus) with central-difference derivatives, "
+              "as Plug-in Gait; `spline` = the paper's 6 Hz quintic spline and its analytic derivatives.",
+              "",
               "| file | frames | filter | side | joint | plane | phase | r | RMSE N·m/kg | n |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     summary = []
@@ -192,17 +463,64 @@ def main() -> int:
         met = "yes" if (r >= 0.95 and rmse <= 0.10) else "no"
         lines.append(f"| {name} | {frames} | {method} | {side} | {joint} | {r:.3f} | {rmse:.3f} | {met} |")
     lines += ["", "### Reading the tables", "",
-              "- Ankle moments agree with Plug-in Gait to r ~ 1 in stance; knee moments meet the target "
-              "on PiGKad_Motion with no extra smoothing; hip moments do not (r ~ 0.90-0.94, RMSE ~ "
-              "0.23-0.26 N·m/kg). The joint chain follows the measured joint centres (moving joint "
-              "origins), so segment-length variation is not the cause; the remaining hip difference is "
-              "still open (candidates: PiG's handling of the plate samples within a frame, its "
-              "thigh/pelvis inertial model, the hip-centre velocity it differentiates).",
+              "- With no extra smoothing and central-difference derivatives, hip, knee and ankle sagittal "
+              "moments meet the target on PiGKad_Motion with marker frames and with the file's frames "
+              "(section 2.1 explains the hip, which did not before). Frontal moments agree with the same "
+              "sign as ours; transverse moments agree once PiG's Z is negated.",
               "- PlugInC3D.c3d (Workstation 4.4) stores no anthropometrics; its marker frames are refused "
               "(no knee/ankle widths and no medial markers: no published regression exists), and its "
-              "file frames' ankle angles differ from PiG's (docs/kinematics.md).",
+              "file frames' ankle angles differ from PiG's (docs/kinematics.md). Its right leg meets the "
+              "target; its left hip and knee do not (section 2.1: zero-mean, noise-like difference, cause "
+              "open).",
               "- Smoothing again at 6 Hz lowers agreement with PiG, as MANIFEST predicts: PiG itself "
               "applies no filter before its dynamics.", ""]
+    lines += ["", "## 2.1 Why the hip differed, and what PiG does (issue 5)", "",
+              "**Cause.** Before this change, `filter none` took q̇ and q̈ as the analytic derivatives "
+              "of an *interpolating* quintic spline through the samples. Such a spline differentiates "
+              "like an ideal differentiator up to the Nyquist frequency: it multiplies the trajectories' "
+              "residual noise by ω². Plug-in Gait differentiates by central differences (pyCGM2's "
+              "re-implementation of PiG's BodyBuilder code: angular velocity from the axes of the "
+              "previous and next frames over 2h; the acceleration as the central difference of the "
+              "velocity), whose response (sin ωh / h)² "
+              "equals ω² at gait frequencies and falls to 0 at Nyquist. " + noise_line(),
+              "", "Sagittal r / RMSE (N·m/kg) against PiG, `filter none`, before and after:", ""]
+    lines += derivative_table()
+    fig = hip_figure(ROOT / "docs" / "img" / "validation_hip_pig.png")
+    if fig:
+        lines += ["", f"![hip sagittal moment: PiG vs ours before and after](img/{fig})"]
+    lines += ["", "**Decomposition** (PiGKad_Motion, file frames; independent bottom-up Newton-Euler in the "
+              "lab from the measured poses, hip moment about the hip centre in the thigh frame, sagittal "
+              "+My, N·m/kg). The ground-reaction and gravity terms are identical for both estimators; only "
+              "the linear-inertia terms m·r×a of foot, shank and thigh (and slightly the rotational ones) "
+              "change. The bottom-up total with central differences matches PiG as well as our chain does, "
+              "and equals the chain's result (last row per side): the chain itself was right.", ""]
+    lines += decomposition_table()
+    lines += ["", "**Which analog sample PiG takes for a frame.** RMS difference (N, x / y / z) between "
+              "PiG's stored GroundReactionForce × body mass and the plate force at a given sample of each "
+              "frame's analog block, stance frames. PiG takes the **first** sample of the frame (ours "
+              "too); the frame mean or centre is 5-30 N off vertically. On PlugInC3D 2-4 N remain with the "
+              "first sample (the body mass there is derived, 66.6 kg), still several times less than with "
+              "any other sample.", ""]
+    lines += sample_instant_table()
+    lines += ["", "**Frame the hip moment is resolved in** (sagittal component, r / RMSE, file frames). "
+              "The thigh (distal) frame fits best, as MANIFEST states; pelvis and lab are within 0.01 "
+              "N·m/kg in the sagittal plane, so this is not a cause.", ""]
+    lines += frame_table()
+    lines += ["", offset_motion_line(),
+              "", "**Segment parameters** (r / RMSE, left ; right). Larger thigh/shank transverse inertia "
+              "lowers the swing RMSE (MANIFEST's remark), but no published PiG parameter says so: not "
+              "adopted. The Winter/Dempster table (PiG's) stays the default.", ""]
+    lines += inertia_table()
+    lines += ["", "**Still open: PlugInC3D.c3d left hip and knee** (stance r ~0.93 / 0.90, RMSE ~0.28 / 0.11 "
+              "with central differences). Excluded: a bias (mean difference < 0.01 N·m/kg), marker gaps (no "
+              "stance frame within 5 frames of a missing segment point), the plate sample (first sample, "
+              "as above), the formulation (chain = bottom-up). The right leg of the same file agrees.",
+              "", "### Signs of PiG's frontal and transverse components", "",
+              "RMSE (N·m/kg, all valid frames) of PiG's stored component against ours with either sign. "
+              "Sagittal and frontal: PiG = ours; transverse: PiG = −ours (strongly negative r with "
+              "matching shapes), on both sides and both files. The mapping is `reference.plane_sign = "
+              "[1, 1, -1]` in the result JSON; tests/core/test_analysis.py checks it.", ""]
+    lines += sign_table()
     lines += ["", "## 3. The paper's findings on PiGKad_Motion.c3d", "",
               "Default processing (6 Hz spline). Automated checks: tests/core/test_findings.py. "
               "Measured deviations from the paper: with point masses hip and knee sagittal moments "
