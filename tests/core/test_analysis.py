@@ -139,3 +139,104 @@ def test_no_plates_refused_for_kinetics():
     bare = type(trial)(**{**vars(trial), "plates": ()})
     with pytest.raises(NoForcePlatesError):
         analyze(bare, subject=Subject(mass_kg=60.0, height_m=1.76))
+
+
+# ----------------------------------------------------------------- Plug-in Gait (issue 5 findings)
+
+NONE = FilterSpec(method="none")
+
+
+def _pig_result(name: str, frames: str, mass: float | None = None, derivatives: str = "auto"):
+    trial = read_c3d(DATA / name, plate_filter=NONE)
+    subject = Subject(mass_kg=mass) if mass else None
+    opts = AnalysisOptions(frames=frames, filter=NONE, derivatives=derivatives)  # type: ignore[arg-type]
+    return trial, analyze(trial, subject=subject, options=opts)
+
+
+@pytest.fixture(scope="module")
+def pigkad_markers():
+    return _pig_result("PiGKad_Motion.c3d", "markers")[1]
+
+
+def _stance(res, side):
+    return np.asarray(res.ground_reaction[side]["force_n"])[:, 2] > 20.0
+
+
+def _agree(a, b, sel):
+    ok = sel & np.isfinite(a) & np.isfinite(b)
+    return float(np.corrcoef(a[ok], b[ok])[0, 1]), float(np.sqrt(np.mean((a[ok] - b[ok]) ** 2)))
+
+
+def test_sagittal_stance_meets_the_pig_target_with_marker_frames(pigkad_markers):
+    """Issue 5 target: r >= 0.95 and RMSE <= 0.10 N·m/kg, every joint, both sides."""
+    res = pigkad_markers
+    assert res.provenance["derivatives"] == "central differences"
+    for side in ("left", "right"):
+        for joint in JOINTS:
+            ours = res.sides[side].moments_nm_per_kg[joint][:, 0]
+            pig = np.asarray(res.reference["sides"][side]["moments_nm_per_kg"][joint])[:, 0]
+            r, rmse = _agree(ours, pig, _stance(res, side))
+            assert r >= 0.95 and rmse <= 0.10, (side, joint, r, rmse)
+
+
+def test_interpolating_spline_derivatives_were_the_hip_difference(pigkad_markers):
+    """The cause found: derivatives of an interpolating spline amplify the samples' noise (ω²)."""
+    _, before = _pig_result("PiGKad_Motion.c3d", "markers", derivatives="filter")
+    assert before.provenance["derivatives"] == "analytic derivatives of the filter"
+    for side in ("left", "right"):
+        st = _stance(pigkad_markers, side)
+        pig = np.asarray(pigkad_markers.reference["sides"][side]["moments_nm_per_kg"]["hip"])[:, 0]
+        _, e_now = _agree(pigkad_markers.sides[side].moments_nm_per_kg["hip"][:, 0], pig, st)
+        _, e_before = _agree(before.sides[side].moments_nm_per_kg["hip"][:, 0], pig, st)
+        assert e_before > 2.0 * e_now, (side, e_before, e_now)
+
+
+@pytest.mark.parametrize("name,mass", [("PiGKad_Motion.c3d", None), ("PlugInC3D.c3d", 66.6)])
+def test_pig_plane_signs_are_x_y_minus_z(name, mass):
+    """PiG's stored X, Y, Z = our sagittal, frontal, -transverse on both sides (PIG_PLANE_SIGN):
+    the mapped sign fits clearly better than the opposite one for every joint and plane."""
+    from core.analysis import PIG_PLANE_SIGN
+
+    assert PIG_PLANE_SIGN == (1.0, 1.0, -1.0)
+    _, res = _pig_result(name, "file", mass)
+    assert result_to_json(res)["reference"]["plane_sign"] == [1.0, 1.0, -1.0]
+    for side in ("left", "right"):
+        for joint in JOINTS:
+            ours = res.sides[side].moments_nm_per_kg[joint]
+            pig = np.asarray(res.reference["sides"][side]["moments_nm_per_kg"][joint])
+            ok = np.all(np.isfinite(ours), axis=1) & np.all(np.isfinite(pig), axis=1)
+            for k, sign in enumerate(PIG_PLANE_SIGN):
+                good = np.sqrt(np.mean((sign * ours[ok, k] - pig[ok, k]) ** 2))
+                bad = np.sqrt(np.mean((-sign * ours[ok, k] - pig[ok, k]) ** 2))
+                assert good < 0.6 * bad, (side, joint, k, good, bad)
+
+
+def test_pig_takes_the_first_analog_sample_of_each_frame():
+    """PiG's GroundReactionForce is the plate at the first sample of the frame, as ours."""
+    trial = read_c3d(DATA / "PiGKad_Motion.c3d", plate_filter=NONE)
+    spf, n, mass = trial.analog.samples_per_frame, trial.n_frames, trial.subject.mass_kg
+    for plate, prefix in ((1, "R"), (2, "L")):
+        p = next(pl for pl in trial.plates if pl.index == plate)
+        pig = trial.model_outputs[prefix + "GroundReactionForce"].values * mass
+        on = np.all(np.isfinite(pig), axis=1) & (pig[:, 2] > 20.0)
+        f = p.at_analog.force[: n * spf].reshape(n, spf, 3)
+        err = {k: float(np.sqrt(np.mean((v[on, 2] - pig[on, 2]) ** 2)))
+               for k, v in (("first", f[:, 0]), ("centre", f[:, spf // 2]), ("mean", f.mean(axis=1)))}
+        assert err["first"] < 1.0 and err["centre"] > 10.0 and err["mean"] > 10.0, err
+        np.testing.assert_allclose(p.at_points.force[on], f[on, 0], atol=1e-9)
+
+
+def test_central_differences_are_exact_on_quadratics_and_checked():
+    from core.analysis import central_differences
+
+    t = np.arange(50) / 100.0
+    x = np.stack([3.0 * t**2 - t + 2.0, -0.5 * t**2], axis=1)
+    xd, xdd = central_differences(x, 100.0)
+    np.testing.assert_allclose(xd, np.stack([6.0 * t - 1.0, -t], axis=1), atol=1e-9)
+    np.testing.assert_allclose(xdd, np.broadcast_to([6.0, -1.0], x.shape), atol=1e-7)
+    with pytest.raises(ParameterError):
+        central_differences(x[:2], 100.0)
+    with pytest.raises(ParameterError):
+        AnalysisOptions(derivatives="bogus").derivative_method()  # type: ignore[arg-type]
+    assert AnalysisOptions().derivative_method() == "filter"  # 6 Hz spline: its own derivatives
+    assert AnalysisOptions(filter=NONE).derivative_method() == "central"

@@ -44,11 +44,12 @@ def test_1_symmetric_session_agrees_with_the_stored_vicon_moments(as_stored):
     base = as_stored
     for side in ("left", "right"):
         stance, _ = _phase(base, side)
-        for joint, r_min in (("knee", 0.95), ("ankle", 0.95), ("hip", 0.85)):
+        for joint in JOINTS:  # the target: r >= 0.95 and RMSE <= 0.10 N·m/kg in stance
             ours = _sag(base, side, joint)
             pig = base.reference["sides"][side]["moments_nm_per_kg"][joint][:, 0]
             ok = stance & np.isfinite(pig)
-            assert np.corrcoef(ours[ok], pig[ok])[0, 1] >= r_min, (side, joint)
+            rmse = np.sqrt(np.mean((ours[ok] - pig[ok]) ** 2))
+            assert np.corrcoef(ours[ok], pig[ok])[0, 1] >= 0.95 and rmse <= 0.10, (side, joint, rmse)
 
 
 def test_2_added_mass_raises_swing_moments_of_that_leg_only(base):
