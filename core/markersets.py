@@ -17,8 +17,8 @@ Method (docs/kinematics.md has the details and citations):
   malleolar axes, ISB-like), the shank frame for the knee is that turned back by the tibial torsion;
 - foot: PiG's uncorrected foot (z_PiG = AJC - TOE, y from the ankle axis) turned by the static
   offsets StaticPlantFlex (about y) and StaticRotOff (about x_PiG), then mapped to our axes; or,
-  for marker sets with calcaneus and metatarsal heads and no static offsets, the anatomical foot
-  x = TOE - HEE (TOE = mid metatarsal heads), y along the metatarsal heads (fifth lateral).
+  for marker sets with calcaneus and metatarsal heads and no static offsets, the tracked-heel foot
+  x = TOE - HEE (TOE = mid metatarsal heads), y the ankle axis, every frame.
 """
 
 from __future__ import annotations
@@ -408,15 +408,17 @@ def static_correction(plantar_flexion: float, rotation_offset: float, side_sign:
     return _rot_axis(1, -plantar_flexion) @ _rot_axis(0, -side_sign * rotation_offset)
 
 
-def anatomical_foot(heel: np.ndarray, toe: np.ndarray, first: np.ndarray, fifth: np.ndarray,
-                    side_sign: float) -> np.ndarray:
-    """(n, 3, 3) our foot axes from foot markers alone: x = toe - heel, y along first -> fifth
-    metatarsal head (left) / fifth -> first (right), made orthogonal to x, z = x × y (up).
+def anatomical_foot(heel: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) our foot axes from the tracked heel: x = toe - heel, y the ankle axis (the y of
+    ``ankle_axes``, the torsioned tibia) made orthogonal to x, z = x × y (up).
 
-    heel: calcaneus, toe: mid metatarsal heads, first/fifth: metatarsal heads; (n, 3) m."""
+    heel: calcaneus, toe: mid metatarsal heads; (n, 3) m. This is Plug-in Gait's static-corrected
+    foot rebuilt every frame (the heel is tracked in walking), so no static offsets are needed.
+    (The line of the metatarsal heads as y was tried: it puts the standing foot of GaitCalib at
+    10-11° of inversion; see docs/kinematics.md.)
+    """
     ex = _unit(toe - heel)
-    lat = side_sign * (fifth - first)
-    ez = _unit(np.cross(ex, lat))
+    ez = _unit(np.cross(ex, ankle_axes[:, :, 1]))
     return np.stack([ex, np.cross(ez, ex), ez], axis=2)
 
 
@@ -503,7 +505,7 @@ def poses_from_markers(
     ``{side}_static_rotation_offset``, ``{side}_thigh_rotation``, ``{side}_shank_rotation``,
     ``{side}_tibial_torsion``) come from the subject / the file's PROCESSING; missing foot
     offsets are computed from ``static`` if given. Foot per side: PiG's foot with these offsets
-    if they are known; else the anatomical foot if the walking trial has HEE, FMH and VMH
+    if they are known; else the tracked-heel foot if the walking trial has HEE, FMH and VMH
     (ISB sets); else PiG's foot with offsets 0 (recorded in ``assumed``).
     marker_set: "auto" | a key of MARKER_SETS | "none" (see :func:`resolve_labels`).
     """
@@ -548,8 +550,8 @@ def poses_from_markers(
         shank = c["ankle_axes"] @ _rot_axis(2, -tau)
         spf, sro = f"{side}_static_plantar_flexion", f"{side}_static_rotation_offset"
         if spf not in offsets and sro not in offsets and all(s + x in m for x in ("HEE", "FMH", "VMH")):
-            foot = anatomical_foot(m[s + "HEE"], m[s + "TOE"], m[s + "FMH"], m[s + "VMH"], sign)
-            methods[f"{side}_foot"] = "anatomical: calcaneus -> mid metatarsal heads, y along them"
+            foot = anatomical_foot(m[s + "HEE"], m[s + "TOE"], c["ankle_axes"])
+            methods[f"{side}_foot"] = "tracked heel: calcaneus -> mid metatarsal heads, y the ankle axis"
         else:
             for k in (spf, sro):
                 if k not in offsets:
