@@ -8,16 +8,16 @@ from contextlib import asynccontextmanager
 
 from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, JSONResponse
 
 from app.auth.routes import router as auth_router
 from app.compare.routes import router as compare_router
 from app.db import make_engine, make_sessionmaker
 from app.errors import install_error_handlers
 from app.jobs import handlers
-from app.jobs.queue import DatabaseQueue
+from app.jobs import mode as job_mode
 from app.jobs.routes import router as jobs_router
-from app.jobs.worker import WorkerPool
+from app.metrics import router as metrics_router
 from app.middleware import LoginRateLimitMiddleware, SecurityHeadersMiddleware
 from app.migrate import check_schema
 from app.results.routes import router as results_router
@@ -44,25 +44,23 @@ ROUTERS: list[APIRouter] = [
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
     engine = make_engine(settings.resolved_database_url)
-    queue = DatabaseQueue(engine, lease_seconds=settings.lease_seconds)
+    queue = job_mode.make_queue(settings, engine)  # GAITID_QUEUE: database or procrastinate
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         check_schema(engine)  # refuses to start on an outdated schema, saying what to run
         handlers.load(settings.job_plugins)
-        pool = None
-        if settings.workers > 0:
-            pool = WorkerPool(
-                sessions=app.state.sessionmaker, queue=queue, settings=settings, n=settings.workers
-            )
-            pool.start()
-            log.info("embedded worker pool: %d thread(s)", settings.workers)
+        job_mode.open_queue(queue, engine)
+        pool = job_mode.start_embedded_workers(
+            settings, engine, app.state.sessionmaker, queue, role="serve"
+        )  # logs the mode and the database (no password)
         app.state.worker_pool = pool
         try:
             yield
         finally:
             if pool is not None:
                 pool.stop()
+            job_mode.close_queue(queue)
             engine.dispose()
 
     app = FastAPI(title="gaitid", version="0.1.0", openapi_url="/openapi.json", lifespan=lifespan)
@@ -83,11 +81,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 429s and CORS answers
 
     @app.get("/api/v1/health", tags=["health"])
-    def health() -> dict[str, str]:
-        return {"status": "ok"}
+    def health() -> JSONResponse:
+        """Database and queue reachability (503 when either is down) and the queue depth."""
+        ok, body = job_mode.health(engine, queue, settings)
+        return JSONResponse(body, status_code=200 if ok else 503)
 
     for router in ROUTERS:
         app.include_router(router)
+    app.include_router(metrics_router)  # /metrics, Prometheus text
     app.include_router(web_router)  # the viewer: /ui/ pages, /static/, /viewer/viser/, the replay route
 
     @app.get("/", response_class=HTMLResponse, include_in_schema=False)

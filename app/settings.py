@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -25,6 +26,18 @@ class Settings(BaseSettings):
         default_factory=list, description="modules imported by workers that register more job handlers"
     )
     poll_interval_seconds: float = Field(default=0.5, description="how often an idle worker looks for jobs")
+    queue: Literal["database", "procrastinate"] = Field(
+        default="database",
+        description="job engine: 'database' (the jobs table, in-process wake-up) or 'procrastinate' "
+        "(PostgreSQL only: workers on any host, LISTEN/NOTIFY dispatch)",
+    )
+    queue_name: str = Field(default="gaitid", description="procrastinate queue the jobs go to")
+    sweep_interval_seconds: float = Field(
+        default=5.0, description="procrastinate mode: how often each worker requeues expired leases"
+    )
+    log_format: Literal["text", "json"] = Field(
+        default="text", description="worker logs: key=value text lines or JSON lines"
+    )
 
     @property
     def resolved_database_url(self) -> str:

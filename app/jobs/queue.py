@@ -70,9 +70,9 @@ class DatabaseQueue:
         self._wake.clear()
 
     # -- worker side ---------------------------------------------------------------------------
-    def claim(self, worker_id: str) -> ClaimedJob | None:
+    def _claim_values(self, worker_id: str) -> dict[str, object]:
         now = utcnow()
-        values = {
+        return {
             "status": "running",
             "worker_id": worker_id,
             "attempts": Job.attempts + 1,
@@ -80,6 +80,20 @@ class DatabaseQueue:
             "started_at": now,
             "progress": 0.0,
         }
+
+    def claim_job(self, job_id: int, worker_id: str) -> ClaimedJob | None:
+        """Claim this job if it is still queued (a distributed engine hands out ids); else None."""
+        with self.engine.begin() as conn:
+            row = conn.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.status == "queued")
+                .values(**self._claim_values(worker_id))
+                .returning(*_CLAIM_COLUMNS)
+            ).first()
+        return None if row is None else ClaimedJob(*row)
+
+    def claim(self, worker_id: str) -> ClaimedJob | None:
+        values = self._claim_values(worker_id)
         with self.engine.begin() as conn:
             if conn.dialect.name == "postgresql":
                 job_id = conn.scalar(

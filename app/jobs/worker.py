@@ -11,6 +11,7 @@ import socket
 import threading
 import time
 import uuid
+from typing import Any
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
@@ -18,6 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.jobs import handlers
 from app.jobs import repository as repo
 from app.jobs.handlers import JobContext
+from app.jobs.logs import event
 from app.jobs.queue import ClaimedJob, JobQueue
 from app.settings import Settings
 from core.errors import CoreError
@@ -45,7 +47,7 @@ class _Heartbeat(threading.Thread):
                     self.lost = True
                     return
             except Exception:  # a transient database error: try again at the next beat
-                log.warning("heartbeat failed for job %s", self.job_id, exc_info=True)
+                event(log, "heartbeat_failed", level=logging.WARNING, job=self.job_id, worker=self.worker_id)
 
 
 class Worker:
@@ -64,15 +66,15 @@ class Worker:
         self._last_reclaim = 0.0
 
     def run(self, stop: threading.Event) -> None:
-        log.info("worker %s started", self.worker_id)
+        event(log, "worker_started", worker=self.worker_id)
         while not stop.is_set():
             try:
                 if not self.run_one():
                     self.queue.wait(self.poll_interval_s)
             except Exception:  # the database went away, etc.: keep the loop alive
-                log.exception("worker %s loop error", self.worker_id)
+                log.exception("event=worker_loop_error worker=%s", self.worker_id)
                 stop.wait(self.poll_interval_s)
-        log.info("worker %s stopped", self.worker_id)
+        event(log, "worker_stopped", worker=self.worker_id)
 
     def run_one(self) -> bool:
         """Claim and run one job; False when the queue is empty."""
@@ -81,7 +83,7 @@ class Worker:
             self._last_reclaim = now
             n = self.queue.reclaim_expired()
             if n:
-                log.warning("reclaimed %d job(s) with an expired lease", n)
+                event(log, "leases_reclaimed", level=logging.WARNING, jobs=n, worker=self.worker_id)
         job = self.queue.claim(self.worker_id)
         if job is None:
             return False
@@ -102,14 +104,13 @@ class Worker:
         beat = _Heartbeat(self.queue, job.id, self.worker_id, max(0.05, self.settings.lease_seconds / 3))
         beat.start()
         t0 = time.perf_counter()
-        log.info(
-            "job %s (%s, trial %s) attempt %d on %s",
-            job.id,
-            job.kind,
-            job.trial_id,
-            job.attempts,
-            self.worker_id,
-        )
+        fields: dict[str, Any] = {
+            "job": job.id,
+            "kind": job.kind,
+            "trial": job.trial_id,
+            "worker": self.worker_id,
+        }
+        event(log, "job_started", **fields, attempt=job.attempts)
         try:
             with self.sessions() as db:
                 ctx = JobContext(
@@ -119,7 +120,7 @@ class Worker:
                     result_id = handler(ctx)
                     if not repo.mark_done(db, job.id, self.worker_id, result_id):
                         db.rollback()
-                        log.warning("job %s: lease lost before completion; discarded", job.id)
+                        event(log, "job_lease_lost", level=logging.WARNING, **fields)
                         return
                     db.commit()
                 except IntegrityError:
@@ -129,12 +130,19 @@ class Worker:
                     result_id = handler(retry_ctx)
                     if repo.mark_done(db, job.id, self.worker_id, result_id):
                         db.commit()
-            log.info("job %s done in %.2f s", job.id, time.perf_counter() - t0)
+            event(log, "job_done", **fields, seconds=time.perf_counter() - t0)
         except CoreError as exc:
-            log.info("job %s failed: %s", job.id, exc.code)
+            event(log, "job_failed", **fields, code=exc.code, seconds=time.perf_counter() - t0)
             self.queue.fail(job.id, self.worker_id, code=exc.code, message=exc.message, retry=False)
         except Exception as exc:
-            log.exception("job %s raised (attempt %d of %d)", job.id, job.attempts, job.max_attempts)
+            log.exception(
+                "event=job_error job=%s trial=%s attempt=%d max_attempts=%d error=%s",
+                job.id,
+                job.trial_id,
+                job.attempts,
+                job.max_attempts,
+                type(exc).__name__,
+            )
             status = self.queue.fail(
                 job.id,
                 self.worker_id,
@@ -143,7 +151,7 @@ class Worker:
                 message=f"the job failed with an internal error ({type(exc).__name__}) on attempt "
                 f"{job.attempts} of {job.max_attempts}",
             )
-            log.info("job %s now %s", job.id, status)
+            event(log, "job_retry" if status == "queued" else "job_failed", **fields, code="internal_error")
         finally:
             beat.stop.set()
 
@@ -151,7 +159,7 @@ class Worker:
         try:
             self.queue.heartbeat(job_id, self.worker_id, progress=value)
         except Exception:
-            log.warning("progress update failed for job %s", job_id, exc_info=True)
+            event(log, "progress_failed", level=logging.WARNING, job=job_id, worker=self.worker_id)
 
 
 class WorkerPool:
