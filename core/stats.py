@@ -25,6 +25,7 @@ from core.errors import ParameterError
 
 MIN_CYCLES = 2  # spm1d needs a variance in each group (ttest2) or of the differences (paired)
 MIN_POINTS = 11
+FEW_CYCLES = 5  # below this per condition a note says the test has little power
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,8 @@ class Comparison:
     fewer than 2); difference = mean_a - mean_b (paired: the mean of the differences, the same).
     tested_pct: (start, end) % of the stretch tested. t (101,) SPM{t} (NaN outside the tested
     stretch), threshold t*, fwhm_pct the estimated smoothness in % of the cycle; None without a
-    test. clusters: empty when no stretch of the cycle differs at alpha.
+    test. clusters: empty when no stretch of the cycle differs at alpha. notes: caveats to show
+    with the result (few cycles, an implausible smoothness estimate).
     """
 
     test: str | None
@@ -72,6 +74,7 @@ class Comparison:
     threshold: float | None
     fwhm_pct: float | None
     clusters: tuple[Cluster, ...]
+    notes: tuple[str, ...] = ()
 
     @property
     def significant(self) -> bool | None:
@@ -103,6 +106,7 @@ class Comparison:
             "threshold": self.threshold,
             "fwhm_pct": self.fwhm_pct,
             "clusters": [c.as_dict() for c in self.clusters],
+            "notes": list(self.notes),
         }
 
 
@@ -193,6 +197,7 @@ def compare_conditions(
         threshold: float | None = None,
         fwhm: float | None = None,
         clusters: tuple[Cluster, ...] = (),
+        notes: tuple[str, ...] = (),
     ) -> Comparison:
         return Comparison(
             test=None if reason else test,
@@ -213,6 +218,7 @@ def compare_conditions(
             threshold=threshold,
             fwhm_pct=fwhm,
             clusters=clusters,
+            notes=notes,
         )
 
     if len(ya) < MIN_CYCLES or len(yb) < MIN_CYCLES:
@@ -255,7 +261,19 @@ def compare_conditions(
     )
     t = np.full(q, np.nan)
     t[i0 : i1 + 1] = np.asarray(spm.z, dtype=float)
-    return result(None, t=t, threshold=float(spmi.zstar), fwhm=float(spm.fwhm) * to_pct, clusters=clusters)
+    fwhm = float(spm.fwhm) * to_pct
+    notes = []
+    if min(len(sa), len(sb)) < FEW_CYCLES:
+        notes.append(
+            f"few cycles ({len(sa)} and {len(sb)}): the test has little power; no cluster is not "
+            "evidence of no difference"
+        )
+    if not math.isfinite(fwhm) or fwhm > (i1 - i0) * to_pct:
+        notes.append(
+            f"the smoothness estimate (FWHM {fwhm:.3g} %) exceeds the tested stretch: too few or too "
+            "similar cycles to estimate it; the threshold is unreliable"
+        )
+    return result(None, t=t, threshold=float(spmi.zstar), fwhm=fwhm, clusters=clusters, notes=tuple(notes))
 
 
 def compare_sides(left: np.ndarray, right: np.ndarray, *, alpha: float = 0.05) -> Comparison:

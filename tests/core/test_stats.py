@@ -45,6 +45,7 @@ def test_difference_confined_to_60_80_pct_is_found_there_and_nowhere_else(seed):
     outside = (PCT < 60) | (PCT > 80)
     assert np.all(np.abs(cmp.t[outside]) < cmp.threshold)
     assert cmp.threshold > 2.0 and 0 < cmp.fwhm_pct < 100
+    assert cmp.notes == ()
 
 
 def test_sign_of_a_cluster_follows_a_minus_b():
@@ -209,6 +210,7 @@ def test_left_against_right_on_a_shared_trial_runs(gait_motion):
     right = _cycles(gait_motion, "right", "angles_deg", "knee", 0)
     cmp = compare_sides(left, right)
     assert cmp.test == "ttest2" and np.all(np.isfinite(cmp.t))
+    assert any(n.startswith("few cycles (2 and 2)") for n in cmp.notes)
     assert all(0 <= c.start_pct <= c.end_pct <= 100 and 0 <= c.p <= 1 for c in cmp.clusters)
 
 
