@@ -103,11 +103,15 @@ class Comparison:
             "difference": arr(self.difference),
             "tested_pct": None if self.tested_pct is None else list(self.tested_pct),
             "t": arr(self.t),
-            "threshold": self.threshold,
-            "fwhm_pct": self.fwhm_pct,
+            "threshold": _finite(self.threshold),
+            "fwhm_pct": _finite(self.fwhm_pct),
             "clusters": [c.as_dict() for c in self.clusters],
             "notes": list(self.notes),
         }
+
+
+def _finite(v: float | None) -> float | None:
+    return v if v is not None and math.isfinite(v) else None
 
 
 def _curves(y: object, what: str) -> np.ndarray:
