@@ -19,9 +19,13 @@ function referenceCycles(res, key) {
     const cycles = res.sides[side] ? res.sides[side].cycles || [] : [];
     if (!ref || !cycles.length) continue;
     const mean = {};
+    // PiG's stored moment components map onto our planes with reference.plane_sign
+    // (its transverse moment is + for an external rotator; ours for an internal one).
+    const sign = key === "moments_nm_per_kg" && res.reference.plane_sign ? res.reference.plane_sign : [1, 1, 1];
     for (const [joint, frames] of Object.entries(ref)) {
       const cols = [0, 1, 2].map((c) => meanOf(cycles.map((cy) =>
-        resampleCycle(res.time_s, frames.map((r) => (r == null ? null : Array.isArray(r) ? r[c] : r)), cy.start_s, cy.end_s))));
+        resampleCycle(res.time_s, frames.map((r) => (r == null ? null : Array.isArray(r) ? sign[c] * r[c] : r)),
+          cy.start_s, cy.end_s))));
       mean[joint] = cols[0].map((_, i) => cols.map((col) => col[i]));
     }
     out[side] = { mean };
