@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -39,12 +40,27 @@ class Uploaded:
     static: Trial | None
 
 
+# Untrusted bytes are read in a forked child (core.io.c3d.read_c3d_isolated): a file that passes the
+# structural check but still crashes ezc3d or allocates without bound is refused (422), the server lives.
+READ_TIMEOUT_S = 30.0
+READ_MEMORY_MB = 1024  # on top of the server's own address space, which the child inherits
+
+
+def _address_space_mb() -> int:
+    try:
+        with open("/proc/self/statm") as fh:
+            pages = int(fh.read().split()[0])
+        return int(pages * os.sysconf("SC_PAGE_SIZE")) >> 20
+    except (OSError, ValueError, IndexError):
+        return 2048
+
+
 def read_trial(data: bytes) -> CoreTrial:
     """Check and read C3D bytes with the core; CoreError (-> 422) names what is wrong."""
-    from core.io.c3d import check_c3d_bytes, read_c3d
+    from core.io.c3d import check_c3d_bytes, read_c3d_isolated
 
     check_c3d_bytes(data)
-    return read_c3d(data)
+    return read_c3d_isolated(data, timeout_s=READ_TIMEOUT_S, memory_mb=_address_space_mb() + READ_MEMORY_MB)
 
 
 def parse_plates(text: str | None) -> dict[int, str] | None:

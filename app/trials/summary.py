@@ -15,8 +15,24 @@ def _num(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(float(x)) else float(x)
 
 
+def _text(value: Any) -> Any:
+    """Strings made encodable: ezc3d hands undecodable label bytes over as lone surrogates, which
+    no JSON response (UTF-8) can carry; they become U+FFFD."""
+    if isinstance(value, str):
+        return value.encode("utf-16", "surrogatepass").decode("utf-16", "replace")
+    if isinstance(value, list):
+        return [_text(v) for v in value]
+    if isinstance(value, dict):
+        return {_text(k): _text(v) for k, v in value.items()}
+    return value
+
+
 def trial_summary(trial: Trial) -> dict[str, Any]:
     """Rates (Hz), frames, marker labels, plates, events (s), subject fields (SI) from the file."""
+    return _text(_summary(trial))  # type: ignore[no-any-return]
+
+
+def _summary(trial: Trial) -> dict[str, Any]:
     subject = {
         f.name: _num(getattr(trial.subject, f.name))
         for f in fields(trial.subject)
