@@ -141,10 +141,10 @@ def resolve_labels(
                              + ", ".join(["auto", "none", *MARKER_SETS]))
     builtin = {_norm(k): v for k, v in MARKER_SETS[name].labels.items()} if name != "none" else {}
     user = dict(label_map or {})
-    user_norm = {_norm(k): v for k, v in user.items()}
     for k, v in user.items():
         if not isinstance(k, str) or not isinstance(v, str):
             raise ParameterError("label_map", "expected marker label -> CGM name strings")
+    user_norm = {_norm(k): v for k, v in user.items()}
     mapping: dict[str, str] = {}
     for lab in labels:
         if lab in user:

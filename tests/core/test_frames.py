@@ -76,7 +76,7 @@ def test_auto_source():
         segment_poses(bare, source="file")
     assert err.value.missing["pelvis"] == ["PELO", "PELA", "PELL", "PELP"]
     with pytest.raises(ParameterError):
-        segment_poses(trial, source="vicon")  # type: ignore[arg-type]
+        segment_poses(trial, source="vicon")
 
 
 def test_missing_markers_are_listed_per_segment():

@@ -21,8 +21,8 @@ from core.trial import Subject
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "c3d"
 # type-2a/4a store no knee or ankle widths and have no medial markers: like a clinician, the test
 # enters widths (typical adult values, user input, not derived from the file).
-WIDTHS = dict(knee_width_left_m=0.10, knee_width_right_m=0.10, ankle_width_left_m=0.07,
-              ankle_width_right_m=0.07)
+WIDTHS = Subject(knee_width_left_m=0.10, knee_width_right_m=0.10, ankle_width_left_m=0.07,
+                 ankle_width_right_m=0.07)
 
 
 @cache
@@ -49,6 +49,9 @@ def test_detection_needs_most_of_a_signature():
     with pytest.raises(ParameterError) as err:
         resolve_labels(["LASI"], marker_set="oxford")
     assert err.value.field == "marker_set"
+    with pytest.raises(ParameterError) as err:
+        resolve_labels(["LASI"], label_map=json.loads('{"LASI": 3}'))
+    assert err.value.field == "label_map"
 
 
 def test_isb_set_reports_marker_set_and_methods():
@@ -60,7 +63,7 @@ def test_isb_set_reports_marker_set_and_methods():
         assert p.methods[f"{side}_foot"].startswith("tracked heel")
     assert p.methods["LTOE"] == "midpoint of first and fifth metatarsal heads"
     # type-2a: wands and chords, PiG foot with no static offsets (said so)
-    q = segment_poses(_trial("type-2a.c3d"), subject=Subject(**WIDTHS))
+    q = segment_poses(_trial("type-2a.c3d"), subject=WIDTHS)
     assert q.marker_set == "helen_hayes" and q.methods["left_knee"].startswith("chord")
     assert q.methods["left_foot"].endswith("nowhere (0 assumed)")
     assert q.assumed["static_offsets_rad.left_static_plantar_flexion"] == 0.0
@@ -114,7 +117,7 @@ def test_errors_name_missing_markers_per_segment_in_lab_names():
         segment_poses(_trial("type-2a.c3d"))
     assert perr.value.field == "knee_width_left_m"
     with pytest.raises(ParameterError) as perr:
-        segment_poses(_trial("type-2a.c3d"), subject=replace(Subject(**WIDTHS), ankle_width_right_m=None))
+        segment_poses(_trial("type-2a.c3d"), subject=replace(WIDTHS, ankle_width_right_m=None))
     assert perr.value.field == "ankle_width_right_m"
 
 
@@ -156,8 +159,8 @@ WALKING = {
     "Qualisys.c3d": (Subject(mass_kg=70.0), None),
     "GaitMotion.c3d": (None, None),
     "GaitMotion.c3d+GaitCalib.c3d": (None, "GaitCalib.c3d"),
-    "type-2a.c3d": (Subject(mass_kg=70.0, **WIDTHS), None),
-    "type-4a.c3d": (Subject(mass_kg=70.0, **WIDTHS), None),
+    "type-2a.c3d": (replace(WIDTHS, mass_kg=70.0), None),
+    "type-4a.c3d": (replace(WIDTHS, mass_kg=70.0), None),
     "PiGKad_Motion.c3d": (None, None),
 }
 
