@@ -83,6 +83,11 @@ def _put16(buf: bytearray, at: int, value: int) -> None:
         buf[at : at + 2] = struct.pack("<H", value & 0xFFFF)
 
 
+def _put8(buf: bytearray, at: int, value: int) -> None:
+    if 0 <= at < len(buf):
+        buf[at] = value & 0xFF
+
+
 Mutator = Callable[[bytearray, random.Random, list[Param]], bytearray]
 
 
@@ -102,8 +107,7 @@ def _flip_any(buf: bytearray, rng: random.Random, _p: list[Param]) -> bytearray:
 def _flip_meta(buf: bytearray, rng: random.Random, _p: list[Param]) -> bytearray:
     _, end = _section(bytes(buf))
     for _ in range(rng.randint(1, 8)):
-        i = rng.randrange(min(end, len(buf)))
-        buf[i] = rng.randrange(256)
+        _put8(buf, rng.randrange(max(1, min(end, len(buf)))), rng.randrange(256))
     return buf
 
 
@@ -113,7 +117,10 @@ def _header_word(buf: bytearray, rng: random.Random, _p: list[Param]) -> bytearr
         _put16(buf, 2 * (w - 1), rng.choice(_ABSURD) if rng.random() < 0.7 else rng.randrange(65536))
     if rng.random() < 0.3:  # scale or rate float
         at = rng.choice((12, 20))
-        buf[at : at + 4] = struct.pack("<f", rng.choice((0.0, -1.0, 1e38, float("nan"), float("inf"), 1e-38)))
+        if at + 4 <= len(buf):
+            buf[at : at + 4] = struct.pack(
+                "<f", rng.choice((0.0, -1.0, 1e38, float("nan"), float("inf"), 1e-38))
+            )
     return buf
 
 
@@ -123,16 +130,16 @@ def _param_record(buf: bytearray, rng: random.Random, params: list[Param]) -> by
     p = rng.choice(params)
     field = rng.randrange(5)
     if field == 0:
-        buf[p.record] = rng.randrange(256)
+        _put8(buf, p.record, rng.randrange(256))
     elif field == 1:
         _put16(buf, p.next_offset, rng.choice(_ABSURD) if rng.random() < 0.5 else rng.randrange(65536))
     elif field == 2:
-        buf[p.type_] = rng.choice((0, 3, 5, 8, 127, 128, 255, 0xFF & -1, 1, 2, 4))
+        _put8(buf, p.type_, rng.choice((0, 3, 5, 8, 127, 128, 255, 1, 2, 4)))
     elif field == 3:
-        buf[p.ndims] = rng.choice((0, 1, 2, 3, 7, 8, 100, 255))
+        _put8(buf, p.ndims, rng.choice((0, 1, 2, 3, 7, 8, 100, 255)))
     else:
         for k in range(len(p.shape)):
-            buf[p.dims + k] = rng.choice((0, 1, 255, rng.randrange(256)))
+            _put8(buf, p.dims + k, rng.choice((0, 1, 255, rng.randrange(256))))
     return buf
 
 
@@ -149,16 +156,16 @@ def _absurd_count(buf: bytearray, rng: random.Random, params: list[Param]) -> by
     for p in rng.sample(numeric, k=min(len(numeric), rng.randint(1, 3))):
         if p.dtype == 2:
             _put16(buf, p.data, rng.choice(_ABSURD))
-        elif p.data < len(buf):
-            buf[p.data] = rng.randrange(256)
+        else:
+            _put8(buf, p.data, rng.randrange(256))
     return buf
 
 
 def _huge_sizes(buf: bytearray, rng: random.Random, params: list[Param]) -> bytearray:
     choice = rng.randrange(4)
     start, _ = _section(bytes(buf))
-    if choice == 0 and start + 2 < len(buf):
-        buf[start + 2] = 255  # 255 parameter blocks declared
+    if choice == 0:
+        _put8(buf, start + 2, 255)  # 255 parameter blocks declared
     elif choice == 1:
         _put16(buf, 16, 65535)  # data start block
     elif choice == 2:
@@ -167,14 +174,13 @@ def _huge_sizes(buf: bytearray, rng: random.Random, params: list[Param]) -> byte
     elif params:
         p = rng.choice([q for q in params if q.shape] or params)
         for k in range(len(p.shape)):
-            buf[p.dims + k] = 255
+            _put8(buf, p.dims + k, 255)
     return buf
 
 
 def _processor(buf: bytearray, rng: random.Random, _p: list[Param]) -> bytearray:
     start, _ = _section(bytes(buf))
-    if start + 3 < len(buf):
-        buf[start + 3] = rng.choice((0, 83, 85, 86, 87, 255))
+    _put8(buf, start + 3, rng.choice((0, 83, 85, 86, 87, 255)))
     return buf
 
 
