@@ -475,6 +475,8 @@ def analyze(
         offset_motion=offset_motion,
         meta={
             "frames_source": poses.source,
+            "marker_set": getattr(poses, "marker_set", None),
+            "methods": getattr(poses, "methods", None),
             "assumed": {k: float(v) for k, v in poses.assumed.items()},
             "plates": {str(k): v for k, v in assignment.sides.items()},
             "plate_reasons": {str(k): v for k, v in assignment.reasons.items()},
@@ -574,6 +576,8 @@ def _dynamics(
         "filter": options.filter.as_dict(),
         "table": table,
         "frames_source": state.meta.get("frames_source"),
+        "marker_set": state.meta.get("marker_set"),
+        "methods": state.meta.get("methods"),
         "assumed": state.meta.get("assumed", {}),
         "plates": state.meta.get("plates", {}),
         "plate_reasons": state.meta.get("plate_reasons", {}),

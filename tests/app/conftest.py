@@ -143,10 +143,11 @@ def make_session(
     height_m: float = 1.75,
     label: str = "baseline",
     params: dict[str, Any] | None = None,
+    subject: dict[str, Any] | None = None,
 ) -> tuple[int, int]:
     r = client.post(
         "/api/v1/subjects",
-        json={"name": "Subject A", "mass_kg": mass_kg, "height_m": height_m},
+        json={"name": "Subject A", "mass_kg": mass_kg, "height_m": height_m, **(subject or {})},
         headers=acc.headers,
     )
     assert r.status_code == 201, r.text

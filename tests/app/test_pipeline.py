@@ -18,14 +18,17 @@ from tests.app.conftest import Account, c3d, make_session, upload, wait_job
 
 # Walking trials with force plates (MANIFEST.md); body mass where the file does not store one is
 # given as the subject's (PlugInC3D: 66.6 kg derived in MANIFEST.md; others: none stored -> 70 kg).
+# Knee and ankle widths as a clinician would enter them for files that store none and have no
+# medial markers (the chord construction needs them; no published regression exists).
+WIDTHS = {"knee_width_left_m": 0.10, "knee_width_right_m": 0.10,
+          "ankle_width_left_m": 0.07, "ankle_width_right_m": 0.07}
 SHARED = [
-    ("PiGKad_Motion.c3d", 71.0, 1.756, None),
-    ("PlugInC3D.c3d", 66.6, 1.70, None),
-    ("Qualisys.c3d", 70.0, 1.75, None),
-    ("BTS.c3d", 70.0, 1.75, None),
-    ("GaitMotion.c3d", 60.0, 1.76, "GaitCalib.c3d"),
-    ("type-2a.c3d", 70.0, 1.75, None),
-    ("type-4a.c3d", 70.0, 1.75, None),
+    ("PiGKad_Motion.c3d", 71.0, 1.756, None, None),
+    ("PlugInC3D.c3d", 66.6, 1.70, None, None),
+    ("Qualisys.c3d", 70.0, 1.75, None, None),
+    ("GaitMotion.c3d", 60.0, 1.76, "GaitCalib.c3d", None),
+    ("type-2a.c3d", 70.0, 1.75, None, WIDTHS),
+    ("type-4a.c3d", 70.0, 1.75, None, WIDTHS),
 ]
 
 
@@ -89,8 +92,9 @@ def _check_result(client: TestClient, acc: Account, trial_id: int, n_frames: int
 def test_every_shared_trial_end_to_end(client: TestClient, account: Account) -> None:
     h = account.headers
     submitted: list[tuple[str, int, int, int, bytes]] = []
-    for name, mass, height, static in SHARED:
-        _, session_id = make_session(client, account, mass_kg=mass, height_m=height, label=name)
+    for name, mass, height, static, subject in SHARED:
+        _, session_id = make_session(client, account, mass_kg=mass, height_m=height, label=name,
+                                     subject=subject)
         data = c3d(name)
         extra: dict[str, Any] = {"static": c3d(static)} if static else {}
         r = upload(client, account, session_id, data, name=name, **extra)
@@ -107,6 +111,20 @@ def test_every_shared_trial_end_to_end(client: TestClient, account: Account) -> 
         _check_result(client, account, trial_id, n_frames, data)
     assert client.get("/api/v1/jobs?status=running", headers=h).json() == []
     assert not failures, "\n".join(failures)
+
+
+def test_a_trial_without_malleolus_markers_fails_with_the_markers_named(
+    client: TestClient, account: Account
+) -> None:
+    """BTS.c3d has no ankle (malleolus) markers: the job fails and says which, in the lab's names."""
+    _, session_id = make_session(client, account, label="BTS")
+    r = upload(client, account, session_id, c3d("BTS.c3d"), name="BTS.c3d")
+    assert r.status_code == 202, r.text
+    job = wait_job(client, account, r.json()["job_id"], timeout_s=120)
+    assert job["status"] == "failed"
+    assert job["error_code"] == "missing_markers"
+    assert "mall" in job["error_message"] and "left_shank" in job["error_message"]
+    assert job["attempts"] == 1  # bad input is not retried
 
 
 def test_demo_trial_variant_and_compare(client: TestClient, account: Account) -> None:
