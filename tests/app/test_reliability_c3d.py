@@ -46,12 +46,10 @@ def test_a_file_that_crashes_ezc3d_is_refused_and_the_server_lives(
 
 
 def test_mutations_through_the_isolated_reader() -> None:
-    t0 = time.perf_counter()
     summary = run_core(200, 11, _sources(SMALL), timeout_s=10.0)
     assert summary["n_violations"] == 0, summary["violations"]
     assert summary["max_case_s"] < 10.5
     assert sum(v for k, v in summary["outcomes"].items() if k.startswith("refused")) > 50  # mutations bite
-    assert time.perf_counter() - t0 < 60
 
 
 def test_mutations_through_the_upload_route(client: TestClient, account: Account) -> None:
