@@ -62,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     from app.commands import analysis_cli
 
     analysis_cli.register(sub)
+
+    from app.norms import cli as norms_cli
+
+    norms_cli.register(sub)
     return parser
 
 

@@ -20,6 +20,7 @@ from app.jobs.routes import router as jobs_router
 from app.metrics import router as metrics_router
 from app.middleware import LoginRateLimitMiddleware, SecurityHeadersMiddleware
 from app.migrate import check_schema
+from app.norms.routes import router as norms_router
 from app.results.routes import router as results_router
 from app.sessions.routes import router as sessions_router
 from app.settings import Settings, get_settings
@@ -38,6 +39,7 @@ ROUTERS: list[APIRouter] = [
     jobs_router,
     results_router,
     compare_router,
+    norms_router,
 ]
 
 

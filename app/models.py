@@ -7,6 +7,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     Date,
     Float,
     ForeignKey,
@@ -15,6 +16,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.orm import Mapped, deferred, mapped_column, relationship
 
@@ -96,6 +98,8 @@ class Session(Base):
     date: Mapped[date | None] = mapped_column(Date)
     notes: Mapped[str | None] = mapped_column(Text)
     params: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # A control session's cycles make up the lab's own normative corridor (app.norms).
+    is_control: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
 
@@ -176,3 +180,32 @@ class Result(Base):
     provenance: Mapped[dict[str, Any]] = mapped_column(JSON)
     compute_seconds: Mapped[float] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+NORM_KINDS = ("import", "controls")
+
+
+class NormSet(Base):
+    """A normative corridor set of a lab: imported (one row per speed of a file) or the lab's own
+    corridor from its control sessions (kind "controls", one per lab, rebuilt when its inputs
+    change). ``data`` is ``core.norms.NormativeSet.as_dict()``; ``slot`` makes (name, speed) and
+    the controls row unique per lab; ``inputs_hash`` fingerprints the control results used."""
+
+    __tablename__ = "norm_sets"
+    __table_args__ = (UniqueConstraint("lab_id", "slot"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    lab_id: Mapped[int] = mapped_column(ForeignKey("labs.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(16), default="import")
+    slot: Mapped[str] = mapped_column(String(500))
+    name: Mapped[str] = mapped_column(String(200))
+    speed: Mapped[str | None] = mapped_column(String(100))
+    dataset: Mapped[str | None] = mapped_column(String(200))
+    source: Mapped[str] = mapped_column(Text)
+    licence: Mapped[str] = mapped_column(Text)
+    n_corridors: Mapped[int] = mapped_column(Integer, default=0)
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON)
+    data: Mapped[dict[str, Any]] = deferred(mapped_column(JSON))
+    inputs_hash: Mapped[str | None] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)

@@ -17,6 +17,9 @@ class SessionCreate(BaseModel):
     params: dict[str, Any] | None = Field(
         default=None, description="segment overrides and added masses (P.json)"
     )
+    is_control: bool = Field(
+        default=False, description="a control session: its cycles build the lab's own corridor (norms)"
+    )
 
 
 class SessionUpdate(BaseModel):
@@ -26,6 +29,7 @@ class SessionUpdate(BaseModel):
     date: dt.date | None = None
     notes: str | None = Field(default=None, max_length=10000)
     params: dict[str, Any] | None = None
+    is_control: bool | None = None
 
 
 class SessionPublic(SessionCreate):

@@ -35,7 +35,7 @@ def create(db: Session, user: User, subject_id: int, data: SessionCreate) -> Vis
 def update(db: Session, user: User, session_id: int, data: SessionUpdate) -> VisitSession:
     visit = get(db, user, session_id)
     for key, value in data.model_dump(exclude_unset=True).items():
-        if key == "label" and value is None:
+        if key in ("label", "is_control") and value is None:
             continue
         setattr(visit, key, value)
     db.flush()
