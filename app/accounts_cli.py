@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import secrets
-import signal
 import sys
-import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import cast
@@ -91,52 +88,10 @@ def tokens_revoke(args: argparse.Namespace) -> int:
 
 
 def worker(args: argparse.Namespace) -> int:
-    """Run the worker loop in this process until SIGINT/SIGTERM."""
-    from app.db import make_engine, make_sessionmaker
-    from app.jobs import handlers
-    from app.jobs.queue import DatabaseQueue
-    from app.jobs.worker import Worker, new_worker_id
-    from app.migrate import SchemaOutdatedError, check_schema
+    """Run the worker in this process until SIGINT/SIGTERM (app.jobs.cli; either queue mode)."""
+    from app.jobs.cli import run
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    settings = get_settings()
-    engine = make_engine(settings.resolved_database_url)
-    try:
-        check_schema(engine)
-    except SchemaOutdatedError as exc:
-        return _fail(str(exc))
-    handlers.load(settings.job_plugins)
-    queue = DatabaseQueue(engine, lease_seconds=settings.lease_seconds)
-    stop = threading.Event()
-
-    def _stop(_sig: int, _frame: object) -> None:
-        stop.set()
-        queue.enqueue([0])
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
-    workers = [
-        Worker(
-            sessions=make_sessionmaker(engine),
-            queue=queue,
-            settings=settings,
-            worker_id=new_worker_id("worker"),
-            poll_interval_s=settings.poll_interval_seconds,
-        )
-        for _ in range(max(1, args.concurrency))
-    ]
-    print(
-        f"gaitid worker: {len(workers)} loop(s) on {engine.url.render_as_string(hide_password=True)}; "
-        f"handlers {handlers.kinds()}",
-        flush=True,
-    )
-    threads = [threading.Thread(target=w.run, args=(stop,), name=w.worker_id) for w in workers]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    engine.dispose()
-    return 0
+    return run(args)
 
 
 def first_start(settings: Settings, *, demo: bool, base_url: str) -> None:
@@ -217,6 +172,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     tr.add_argument("token")
     tr.set_defaults(func=tokens_revoke)
 
-    w = sub.add_parser("worker", help="run the job worker loop in this process (same as the embedded one)")
-    w.add_argument("--concurrency", type=int, default=1, help="worker loops (threads) in this process")
+    w = sub.add_parser(
+        "worker", help="run jobs from the shared database in this process (any number, on any host)"
+    )
+    w.add_argument("--concurrency", type=int, default=1, help="jobs run at once in this process (threads)")
     w.set_defaults(func=worker)

@@ -7,6 +7,7 @@ error codes and durations appear: no lab, subject, trial name or error message.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable
 
@@ -20,6 +21,7 @@ from app.db import utcnow
 from app.models import JOB_STATUSES, Job
 
 router = APIRouter(tags=["health"])
+log = logging.getLogger("gaitid.metrics")
 
 # Job durations (claim to done of the last attempt), seconds.
 BUCKETS = (0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0)
@@ -63,11 +65,14 @@ def render(engine: Engine, *, live_workers: int | None = None) -> str:
             )
         }
         kinds = sorted({k for k, _ in by_status}) or ["analyze"]
-        failures = conn.execute(
-            select(Job.kind, func.coalesce(Job.error_code, "unknown"), func.count())
-            .where(Job.status == "failed")
-            .group_by(Job.kind, func.coalesce(Job.error_code, "unknown"))
-        ).all()
+        failures = [
+            (k, c or "unknown", n)
+            for k, c, n in conn.execute(
+                select(Job.kind, Job.error_code, func.count())
+                .where(Job.status == "failed")
+                .group_by(Job.kind, Job.error_code)
+            )
+        ]
         retried = {
             k: int(n)
             for k, n in conn.execute(
@@ -147,5 +152,6 @@ def metrics(request: Request) -> PlainTextResponse:
             workers = live()
         body = render(engine, live_workers=workers)
     except Exception:
+        log.warning("event=metrics_unavailable", exc_info=True)
         return PlainTextResponse("# database unreachable\n", status_code=503, media_type=CONTENT_TYPE)
     return PlainTextResponse(body, media_type=CONTENT_TYPE)

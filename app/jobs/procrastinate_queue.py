@@ -73,7 +73,10 @@ def ensure_schema(engine: Engine) -> bool:
         conn.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": _SCHEMA_LOCK})
         if conn.scalar(text("SELECT to_regclass('procrastinate_jobs')")) is not None:
             return False
-        conn.exec_driver_sql(procrastinate.schema.SchemaManager.get_schema())
+        dbapi = conn.connection.dbapi_connection
+        assert dbapi is not None
+        with dbapi.cursor() as cur:  # no parameters: psycopg must not parse the '%' in the schema
+            cur.execute(procrastinate.schema.SchemaManager.get_schema())
     return True
 
 
@@ -206,8 +209,8 @@ class WorkerRuntime:
                 select(Job.id)
                 .where(Job.status == "queued", Job.created_at < grace)
                 .where(
-                    ~text(
-                        "EXISTS (SELECT 1 FROM procrastinate_jobs p WHERE p.status = 'todo' "
+                    text(
+                        "NOT EXISTS (SELECT 1 FROM procrastinate_jobs p WHERE p.status = 'todo' "
                         "AND p.queueing_lock = 'gaitid-job-' || jobs.id)"
                     )
                 )
