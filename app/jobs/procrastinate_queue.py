@@ -75,8 +75,11 @@ def ensure_schema(engine: Engine) -> bool:
             return False
         dbapi = conn.connection.dbapi_connection
         assert dbapi is not None
-        with dbapi.cursor() as cur:  # no parameters: psycopg must not parse the '%' in the schema
+        cur = dbapi.cursor()  # no parameters: psycopg must not parse the '%' in the schema
+        try:
             cur.execute(procrastinate.schema.SchemaManager.get_schema())
+        finally:
+            cur.close()
     return True
 
 
@@ -185,7 +188,7 @@ class WorkerRuntime:
         closed = 0
         stale_after = max(30.0, 3 * 10.0)  # procrastinate's worker heartbeat is every 10 s
         for token in await self.app.job_manager.get_stalled_jobs(
-            queue=self.queue_name_, task_name=TASK, seconds_since_heartbeat=stale_after
+            queue=self.settings.queue_name, task_name=TASK, seconds_since_heartbeat=stale_after
         ):
             try:
                 await self.app.job_manager.finish_job(token, status=Status.FAILED, delete_job=False)
@@ -196,10 +199,6 @@ class WorkerRuntime:
         if any(out.values()):
             event(log, "sweep", level=logging.WARNING, worker=self.worker.worker_id, **out)
         return out
-
-    @property
-    def queue_name_(self) -> str:
-        return self.settings.queue_name
 
     def _orphans(self) -> list[int]:
         """Queued rows with no waiting token (older than a few seconds, to let the API defer first)."""
