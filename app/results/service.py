@@ -15,7 +15,9 @@ from app.jobs.queue import JobQueue
 from app.models import Job, Result, User, Variant
 from app.results import codec
 from app.results import repository as repo
+from app.sessions import service as sessions
 from app.settings import Settings
+from app.subjects import service as subjects
 from app.trials import service as trials
 from core.errors import ParameterError
 
@@ -94,6 +96,8 @@ def create_variant(
     base = repo.latest_for_trial(db, user.lab_id, trial.id)
     if base is None:
         raise _not_ready(db, user, trial.id, jobs_repo.latest_for_trial(db, user.lab_id, trial.id))
+    visit = sessions.get(db, user, trial.session_id)
+    sessions.check_params(params, subjects.get(db, user, visit.subject_id))
     variant = repo.add_variant(db, Variant(lab_id=user.lab_id, trial_id=trial.id, params=params, label=label))
     job = jobs_repo.add(
         db,

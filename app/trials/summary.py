@@ -29,7 +29,8 @@ def _text(value: Any) -> Any:
 
 def trial_summary(trial: Trial) -> dict[str, Any]:
     """Rates (Hz), frames, marker labels, plates, events (s), subject fields (SI) from the file."""
-    return _text(_summary(trial))  # type: ignore[no-any-return]
+    summary: dict[str, Any] = _text(_summary(trial))
+    return summary
 
 
 def _summary(trial: Trial) -> dict[str, Any]:

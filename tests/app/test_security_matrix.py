@@ -132,7 +132,8 @@ def test_every_route_x_every_bad_credential(
         if not auth:
             continue
         params = re.findall(r"{(\w+)}", path)
-        url = path.format(**{p: ids[p] for p in params})
+        # a path parameter this file does not know yet (a new resource) gets an id no lab has
+        url = path.format(**{p: ids.get(p, 987654) for p in params})
         kwargs = _request_kwargs(method, path)
         for what, cred in bad_credentials.items():
             client.cookies.clear()
