@@ -8,7 +8,9 @@ from collections.abc import Callable
 
 from fastapi.testclient import TestClient
 
-from tests.app.conftest import Account, make_session, upload, wait_job
+from tests.app.conftest import REPO, Account, make_session, upload, wait_job
+
+NORMATIVE = REPO.parent / "shared" / "data" / "normative" / "Schwartz2008.json"
 
 PUBLIC = {("GET", "/api/v1/health"), ("POST", "/api/v1/auth/token"), ("POST", "/api/v1/auth/session")}
 
@@ -32,6 +34,14 @@ def test_other_labs_objects_are_404_on_every_route(
     assert r.status_code == 202, r.text
     variant = r.json()
     wait_job(client, a, variant["job_id"])
+    norms = NORMATIVE.read_bytes()
+    r = client.post(
+        "/api/v1/norms",
+        files={"file": ("n.json", norms)},
+        data={"name": "n", "speed": "Free"},
+        headers=a.headers,
+    )
+    assert r.status_code == 201, r.text
     ids = {
         "subject_id": subject_id,
         "session_id": session_id,
@@ -39,6 +49,7 @@ def test_other_labs_objects_are_404_on_every_route(
         "job_id": up["job_id"],
         "variant_id": variant["variant_id"],
         "fmt": "csv",
+        "set_id": r.json()["created"][0]["id"],
     }
     bodies = {
         "/api/v1/subjects/{subject_id}": {"name": "x"},
