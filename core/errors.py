@@ -15,6 +15,18 @@ class CoreError(Exception):
         super().__init__(message)
         self.message = message
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # Pickle by state, not by constructor arguments: subclasses take other arguments (field,
+        # missing), and core.io.c3d.read_c3d_isolated sends errors from its child over a pipe.
+        return (_rebuild, (type(self), dict(self.__dict__)))
+
+
+def _rebuild(cls: type[CoreError], state: dict[str, object]) -> CoreError:
+    err = cls.__new__(cls)
+    Exception.__init__(err, state.get("message", ""))
+    err.__dict__.update(state)
+    return err
+
 
 class C3DError(CoreError):
     """The bytes are not a readable C3D file (not C3D, truncated, corrupt, absurd counts)."""

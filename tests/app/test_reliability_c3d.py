@@ -11,6 +11,7 @@ import time
 from fastapi.testclient import TestClient
 
 from scripts.reliability.c3d_mutations import cases, parameters
+from scripts.reliability.fuzz_c3d import SOURCES as FUZZ_SOURCES
 from scripts.reliability.fuzz_c3d import TIME_BOUND_S, _sources, run_core
 from tests.app.conftest import REPO, Account, c3d, make_session, upload, wait_job
 
@@ -90,3 +91,24 @@ def test_undecodable_label_bytes_do_not_break_the_answer(client: TestClient, acc
     assert "\ufffd" in r.json()["summary"]["markers"][0]
     r = client.get(f"/api/v1/trials/{r.json()['trial_id']}", headers=account.headers)
     assert r.status_code == 200 and "\ufffd" in r.json()["summary"]["markers"][0]
+
+
+def test_errors_with_other_constructor_arguments_cross_the_isolation_pipe(
+    client: TestClient, account: Account
+) -> None:
+    """A ParameterError raised in the isolated reader's child could not be unpickled (its __init__
+    takes field and message): the parent got a TypeError and the upload a 500 (found by the core
+    fuzz, seed 1000710: a spliced PiGKad_Motion.c3d whose plate data become infinite)."""
+    import pickle
+
+    import core.errors as errors
+
+    for cls in (errors.ParameterError, errors.MissingMarkersError):
+        err = cls("segments.left_shank", "bad") if cls is errors.ParameterError else cls({"pelvis": ["LASI"]})
+        again = pickle.loads(pickle.dumps(err))
+        assert type(again) is cls and again.message == err.message and again.__dict__ == err.__dict__
+    [data] = [d for seed, _n, _k, d in cases(_sources(FUZZ_SOURCES), 711, 1) if seed == 1000710]
+    _, session_id = make_session(client, account)
+    r = upload(client, account, session_id, data)
+    assert r.status_code == 422, r.text
+    assert r.json()["error"] == "invalid_parameter"
