@@ -137,6 +137,15 @@ def start_server(data_dir: Path, *, workers: int = 1, extra_env: dict[str, str] 
     return proc, base, token, url
 
 
+def stop_server(proc: Any) -> None:
+    proc.terminate()
+    try:
+        proc.wait(30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(10)
+
+
 def run_upload(
     n: int,
     seed: int,
@@ -205,11 +214,7 @@ def run_upload(
             jobs = _drain(http, job_ids, drain_s)
         alive = proc.poll() is None
     finally:
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_server(proc)
     stuck = [j for j, s in jobs.items() if s["status"] not in ("done", "failed")]
     internal = [j for j, s in jobs.items() if s.get("error_code") == "internal_error"]
     if stuck:
