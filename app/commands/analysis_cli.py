@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
@@ -69,27 +68,13 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def write_csv(doc: dict[str, Any], folder: Path) -> None:
-    """One CSV per side: time, then angles (deg), moments (N·m/kg), powers (W/kg), validity."""
+    """result.csv (both sides, per frame) and the OpenSim angles/moments, as the service exports them."""
+    from core.io.export import opensim_angles_mot, opensim_moments_sto, result_csv
+
     folder.mkdir(parents=True, exist_ok=True)
-    for side, sd in doc["sides"].items():
-        header = ["time_s"]
-        cols: list[list[Any]] = [doc["time_s"]]
-        for group, names in (("angles_deg", ("flexion", "adduction", "rotation")),
-                             ("moments_nm_per_kg", ("sagittal", "frontal", "transverse"))):
-            for joint, rows in sd[group].items():
-                for k, comp in enumerate(names):
-                    header.append(f"{joint}_{comp}_{group}")
-                    cols.append([None if r is None else r[k] for r in rows])
-        for joint, vals in sd["powers_w_per_kg"].items():
-            header.append(f"{joint}_power_w_per_kg")
-            cols.append(vals)
-        header.append("moment_valid")
-        cols.append(sd["moment_valid"])
-        with (folder / f"{side}.csv").open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            for row in zip(*cols, strict=True):
-                w.writerow(["" if v is None else v for v in row])
+    (folder / "result.csv").write_text(result_csv(doc))
+    (folder / "angles.mot").write_text(opensim_angles_mot(doc))
+    (folder / "moments.sto").write_text(opensim_moments_sto(doc))
 
 
 def _demo(args: argparse.Namespace) -> int:

@@ -7,21 +7,11 @@ import base64
 
 import pytest
 
+from app.results.handlers import SUBJECT_FIELDS
 from tests.web.conftest import SHARED_C3D, login, shot
 
 FILES = sorted(SHARED_C3D.glob("*.c3d"))
-FIELDS = (
-    "mass_kg",
-    "height_m",
-    "leg_length_left_m",
-    "leg_length_right_m",
-    "knee_width_left_m",
-    "knee_width_right_m",
-    "ankle_width_left_m",
-    "ankle_width_right_m",
-    "inter_asis_m",
-    "marker_diameter_m",
-)
+FIELDS = SUBJECT_FIELDS
 
 PARSE_JS = """async (b64) => {
   const { parseC3DParameters, anthropometrics } = await import('/static/js/c3dparams.js');
