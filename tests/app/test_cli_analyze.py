@@ -13,7 +13,8 @@ DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "c3d"
 
 
 def gaitid(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, timeout=120)
+    cmd = [sys.executable, "-m", "app.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
 
 
 def test_demo_then_analyze_writes_result_json_and_csv(tmp_path):
