@@ -326,3 +326,42 @@ def test_mask_url_hides_passwords() -> None:
     )
     masked = mask_url("postgresql+psycopg://u@h/d?password=hunter2&sslmode=require")
     assert "hunter2" not in masked and "sslmode=require" in masked
+
+
+@pg_only
+@on_postgres
+def test_procrastinate_mode_keeps_bounded_retries_and_single_results(
+    make_settings: Callable[..., Settings], account: Account
+) -> None:
+    """An internal error is retried through a new token up to max_attempts, then failed with the
+    reason; three jobs storing the same result leave one result row."""
+    settings = make_settings(queue="procrastinate", workers=1, lease_seconds=5.0, sweep_interval_seconds=1.0)
+    with TestClient(create_app(settings)) as client:
+        _, session_id = make_session(client, account)
+        r = upload(client, account, session_id, make_demo_c3d_bytes(), name="demo.c3d")
+        trial_id, lab_id = (
+            r.json()["trial_id"],
+            client.get("/api/v1/auth/me", headers=account.headers).json()["lab_id"],
+        )
+        engine = make_engine(settings.resolved_database_url)
+        with make_sessionmaker(engine)() as db:
+            flaky = jobs_repo.add(db, lab_id=lab_id, kind="test_flaky", trial_id=trial_id, max_attempts=2).id
+            stores = [
+                jobs_repo.add(db, lab_id=lab_id, kind="test_store", trial_id=trial_id, max_attempts=3).id
+                for _ in range(3)
+            ]
+            db.commit()
+        client.app.state.queue.enqueue([flaky, *stores])  # type: ignore[attr-defined]
+        failed = wait_job(client, account, flaky, timeout_s=30)
+        done = [wait_job(client, account, i, timeout_s=30) for i in stores]
+        with engine.connect() as conn:
+            n_results = conn.scalar(
+                select(func.count())
+                .select_from(Result)
+                .where(Result.trial_id == trial_id, Result.params_hash == "test-store")
+            )
+        engine.dispose()
+    assert failed["status"] == "failed" and failed["attempts"] == 2, failed
+    assert "attempt 2 of 2" in failed["error_message"]
+    assert [j["status"] for j in done] == ["done"] * 3 and len({j["result_id"] for j in done}) == 1
+    assert n_results == 1
