@@ -1,5 +1,6 @@
 import { api, el, header, qs, showError } from "./api.js";
 import { cycleGrid } from "./grid.js";
+import { KINDS, addBehind, addShapes, corridorCredit, corridorTraces, spanShapes } from "./plots.js";
 import { listTrials } from "./trials.js";
 
 header("compare");
@@ -20,6 +21,51 @@ async function loadChoices() {
       }
     }
   }
+}
+
+/** The "Normal corridor" choice (imported sets and the lab's controls), before the Compare button. */
+async function normsSelect() {
+  const sel = el("select", { id: "norms", name: "norms" }, el("option", { value: "", text: "none" }));
+  for (const n of await api("/api/v1/norms")) {
+    if (!n.n_corridors) continue;
+    sel.append(el("option", { value: String(n.id), text: n.kind === "controls" ? `${n.name} (this lab)` : `${n.name}${n.speed ? " · " + n.speed : ""}` }));
+  }
+  if (qs("norms")) sel.value = qs("norms");
+  const button = document.querySelector('#pick button[type="submit"]');
+  button.before(el("label", { for: "norms" }, "Normal corridor ", sel));
+  sel.addEventListener("change", () => { if ($("plots").dataset.ready) run(); });
+  const credit = el("p", { id: "norms-credit", class: "muted" });
+  const stats = el("div", { id: "stats-notes", "aria-live": "polite" });
+  $("summary").after(credit, stats);
+}
+
+/** What the SPM test of one curve says, in a few words (shown in its panel). */
+function spmNote(spm) {
+  if (!spm) return null;
+  if (spm.test === null) return spm.reason && spm.reason.startsWith("too few cycles") ? "too few cycles for a test" : `no test: ${spm.reason}`;
+  if (!spm.clusters.length) return `SPM: no difference (α ${spm.alpha})`;
+  const p = Math.min(...spm.clusters.map((c) => c.p));
+  return `SPM: ${spm.clusters.length} cluster${spm.clusters.length > 1 ? "s" : ""}, p ${p < 0.001 ? "< 0.001" : "= " + p.toFixed(3)}`;
+}
+
+/** Grey corridor behind the curves, shaded SPM clusters and the test's note, per panel. */
+async function overlay(divs, cmp, side, kind) {
+  const planeNames = KINDS[kind].planes;
+  const jobs = [];
+  let legend = true;
+  for (const div of divs) {
+    const entry = cmp.sides[side][div.dataset.joint]?.[cmp.planes[planeNames.indexOf(div.dataset.plane)]];
+    if (!entry) continue;
+    if (entry.corridor) {
+      jobs.push(addBehind(div, corridorTraces(entry.corridor.mean, entry.corridor.sd, { name: "normal ± 1 SD", showlegend: legend })));
+      div.dataset.corridor = "1";
+      legend = false;
+    }
+    const spm = entry.spm;
+    div.dataset.spm = spm.test === null ? "too-few" : spm.clusters.length ? "clusters" : "none";
+    jobs.push(addShapes(div, spanShapes(spm.clusters, { name: "spm-cluster" }), [spmNote(spm)]));
+  }
+  await Promise.all(jobs);
 }
 
 function fillSelects() {
@@ -45,8 +91,9 @@ async function run() {
   if (!a || !b) { showError("error", new Error(`Choose two ${mode} (there must be analysed ones).`)); return; }
   const quantity = $("quantity").value, side = $("side").value;
   const q = mode === "sessions" ? `session_a=${a}&session_b=${b}` : `trial_a=${a}&trial_b=${b}`;
+  const norms = $("norms") ? $("norms").value : "";
   try {
-    const cmp = await api(`/api/v1/compare?${q}&quantity=${quantity}`);
+    const cmp = await api(`/api/v1/compare?${q}&quantity=${quantity}${norms ? `&norms=${encodeURIComponent(norms)}` : ""}`);
     const bySide = cmp.sides[side];
     const planes = cmp.planes;
     const series = [];
@@ -56,7 +103,10 @@ async function run() {
       color: side === "left" ? "#8c1010" : "#0b3f73", band: side === "left" ? "rgba(140,16,16,0.10)" : "rgba(11,63,115,0.10)", group: "B" });
     if ($("show-diff").checked) series.push({ name: "B − A", side, mean: collect("difference"), sd: null, band: false, dash: "dot", color: "#333", group: "D" });
     const footOff = { [side]: cmp.a.foot_off_pct[side] };
-    await cycleGrid($("plots"), KIND[quantity], series, { footOff, filename: `compare-${a}-${b}` });
+    const divs = await cycleGrid($("plots"), KIND[quantity], series, { footOff, filename: `compare-${a}-${b}` });
+    await overlay(divs, cmp, side, KIND[quantity]);
+    $("norms-credit").textContent = corridorCredit(cmp.norms);
+    statsNotes(cmp, side);
     $("plots").dataset.ready = "1";
     const none = ["a", "b"].filter((k) => !cmp[k].n_cycles[side]).map((k) => cmp[k].label);
     if (none.length) {
@@ -69,6 +119,29 @@ async function run() {
   }
 }
 
+/** Plain words under the summary: what the shaded spans are, or why there is no test. */
+function statsNotes(cmp, side) {
+  const entries = Object.values(cmp.sides[side]).flatMap((planes) => Object.values(planes));
+  const untested = entries.filter((e) => e.spm.test === null);
+  const lines = [];
+  if (untested.length === entries.length && entries.length) {
+    const reason = untested[0].spm.reason || "";
+    lines.push(reason.startsWith("too few cycles")
+      ? `Too few cycles for a statistical test: ${cmp.a.n_cycles[side]} ${side} cycle(s) in A and ${cmp.b.n_cycles[side]} in B; at least 2 per condition are needed. The curves are shown without a test.`
+      : `No statistical test: ${reason}`);
+  } else if (entries.length) {
+    const n = entries.filter((e) => e.spm.clusters.length).length;
+    lines.push(`Shaded spans: where B differs from A (SPM two-sample t-test over the whole cycle, α ${cmp.statistics.alpha}); ${n} of ${entries.length} curves have one. Every cycle counts as an independent observation, and each curve is tested on its own (no correction across curves).`);
+    if (untested.length) lines.push(`${untested.length} curve(s) have too few cycles for a test.`);
+    const notes = new Set(entries.flatMap((e) => e.spm.notes || []).map((t) => t.split(":")[0]));
+    for (const t of notes) lines.push(`Note: ${t}.`);
+  }
+  if (cmp.norms && entries.some((e) => e.corridor && !e.corridor.sign_established)) {
+    lines.push("The sign convention of some corridors is not established (see the API's note); read them with care.");
+  }
+  $("stats-notes").replaceChildren(...lines.map((t) => el("p", { class: "notice", text: t })));
+}
+
 document.querySelectorAll('input[name="mode"]').forEach((r) => r.addEventListener("change", fillSelects));
 $("pick").addEventListener("submit", (ev) => { ev.preventDefault(); run(); });
 for (const id of ["quantity", "side", "show-diff"]) $(id).addEventListener("change", () => { if ($("plots").dataset.ready) run(); });
@@ -76,6 +149,7 @@ for (const id of ["quantity", "side", "show-diff"]) $(id).addEventListener("chan
 (async () => {
   try {
     await loadChoices();
+    await normsSelect();
     if (qs("ta")) document.getElementById("mode-trials").checked = true;
     fillSelects();
     if ((qs("a") && qs("b")) || (qs("ta") && qs("tb"))) run();

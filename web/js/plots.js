@@ -124,3 +124,45 @@ export function meanOf(rows) {
     return v.length ? v.reduce((a, b) => a + b, 0) / v.length : null;
   });
 }
+
+export const CORRIDOR_FILL = "rgba(110,110,110,0.22)";
+export const SPAN_FILL = "rgba(255,160,0,0.25)";
+
+/** A grey normative band, mean ± SD (101 points each, nulls kept as gaps): two traces with
+ * meta.corridor, to be put behind the curves with addBehind. */
+export function corridorTraces(mean, sd, { name = "normal corridor", showlegend = false } = {}) {
+  const up = mean.map((m, i) => (m == null || sd[i] == null ? null : m + sd[i]));
+  const lo = mean.map((m, i) => (m == null || sd[i] == null ? null : m - sd[i]));
+  const base = { x: PCT, mode: "lines", line: { width: 0, color: "#888" }, hoverinfo: "skip", legendgroup: "corridor" };
+  return [
+    Object.assign({}, base, { y: up, showlegend: false, name: `${name} +SD`, meta: { corridor: true } }),
+    Object.assign({}, base, { y: lo, fill: "tonexty", fillcolor: CORRIDOR_FILL, showlegend, name, meta: { corridor: true } }),
+  ];
+}
+
+/** Insert traces at the bottom of a drawn panel, so that they lie behind everything it shows. */
+export function addBehind(div, traces) {
+  return Plotly.addTraces(div, traces, traces.map((_, i) => i));
+}
+
+/** Shaded spans across a panel's height (e.g. SPM clusters): [{start_pct, end_pct}] -> rect shapes. */
+export function spanShapes(spans, { fill = SPAN_FILL, name = "span" } = {}) {
+  return spans.map((s) => ({ type: "rect", xref: "x", yref: "paper", x0: s.start_pct, x1: s.end_pct, y0: 0, y1: 1,
+    fillcolor: fill, line: { width: 0 }, layer: "below", name }));
+}
+
+/** Add shapes and corner notes to a drawn panel, keeping the ones it has. */
+export function addShapes(div, shapes, notes = []) {
+  const annotations = notes.map((text, i) => ({ text, xref: "paper", yref: "paper", x: 0.99, y: 0.99 - 0.09 * i,
+    xanchor: "right", yanchor: "top", showarrow: false, font: { size: 10, color: "#444" }, bgcolor: "rgba(255,255,255,0.75)" }));
+  return Plotly.relayout(div, { shapes: [...(div.layout.shapes || []), ...shapes],
+    annotations: [...(div.layout.annotations || []), ...annotations] });
+}
+
+/** The credit line of a normative set: what the grey band is, its source and licence. */
+export function corridorCredit(norms) {
+  if (!norms) return "";
+  const what = norms.kind === "controls" ? `${norms.name} (${norms.summary.n_trials} trials of ${norms.summary.n_subjects} subject(s))`
+    : `${norms.name}${norms.speed ? ` · ${norms.speed} speed` : ""}`;
+  return `Grey band: ${what}, mean ± 1 SD. Source: ${norms.source}. Licence: ${norms.licence}.`;
+}

@@ -1,6 +1,6 @@
 import { api, el, header, qs, showError, waitJob } from "./api.js";
 import { cycleGrid } from "./grid.js";
-import { COLORS, drawPanel, meanOf, resampleCycle } from "./plots.js";
+import { COLORS, addBehind, addShapes, corridorCredit, corridorTraces, drawPanel, meanOf, resampleCycle } from "./plots.js";
 import { tabs } from "./tabs.js";
 import { jobText } from "./trials.js";
 
@@ -9,6 +9,7 @@ const $ = (id) => document.getElementById(id);
 const trialId = qs("id");
 let result = null;
 let current = "moments";
+let corridors = null; // GET /api/v1/trials/{id}/corridors?norms=... of the chosen normative set
 
 /** Plug-in Gait's stored per-frame curves, cut into this trial's cycles: side -> {mean: {joint: 101x3}}. */
 function referenceCycles(res, key) {
@@ -81,8 +82,57 @@ async function draw() {
     const m = result.sides[side] && result.sides[side].cycle_mean;
     if (m && m.foot_off_pct != null) footOff[side] = m.foot_off_pct;
   }
-  await cycleGrid(box, current, series(current), { footOff, filename: `trial-${trialId}` });
+  const divs = await cycleGrid(box, current, series(current), { footOff, filename: `trial-${trialId}` });
+  await drawCorridors(divs, current);
   box.dataset.ready = current;
+}
+
+/** The chosen normal corridor as a grey band behind each curve it covers, and how much of the
+ * mean cycle lies outside it (per side) in the panel's corner. */
+async function drawCorridors(divs, kind) {
+  if ($("norms-credit")) $("norms-credit").textContent = corridors ? corridorCredit(corridors.norms) : "";
+  if (!corridors) return;
+  const key = { moments: "moments_nm_per_kg", angles: "angles_deg", powers: "powers_w_per_kg" }[kind];
+  const jobs = [];
+  let legend = true;
+  for (const div of divs) {
+    const bySide = {};
+    for (const side of ["left", "right"]) {
+      const e = corridors.sides[side]?.[key]?.[div.dataset.joint]?.[div.dataset.plane];
+      if (e) bySide[side] = e;
+    }
+    const sides = Object.keys(bySide);
+    if (!sides.length) continue;
+    // An imported set applies to both sides (one band); a lab corridor has one per side.
+    const bands = bySide.left && bySide.right && bySide.left.side === null ? [bySide.left] : sides.map((s) => bySide[s]);
+    const traces = bands.flatMap((c) => corridorTraces(c.mean, c.sd, { name: "normal ± 1 SD", showlegend: legend && c === bands[0] }));
+    legend = false;
+    jobs.push(addBehind(div, traces));
+    const outside = sides.filter((s) => bySide[s].fraction_outside != null)
+      .map((s) => `${s[0].toUpperCase()} ${Math.round(100 * bySide[s].fraction_outside)} %`);
+    if (outside.length) jobs.push(addShapes(div, [], [`outside ±1 SD: ${outside.join(", ")}`]));
+    div.dataset.corridor = "1";
+  }
+  await Promise.all(jobs);
+}
+
+/** The "Normal corridor" choice next to the plot options (imported sets and the lab's controls). */
+async function normsChoice() {
+  const sel = el("select", { id: "norms" }, el("option", { value: "", text: "none" }));
+  for (const n of await api("/api/v1/norms")) {
+    if (n.n_corridors) sel.append(el("option", { value: String(n.id), text: n.kind === "controls" ? `${n.name} (this lab)` : `${n.name}${n.speed ? " · " + n.speed : ""}` }));
+  }
+  $("bands").closest(".row").append(el("label", { class: "inline", for: "norms" }, "Normal corridor ", sel));
+  $("plots").before(el("p", { id: "norms-credit", class: "muted" }));
+  const load = async () => {
+    showError("error", null);
+    try {
+      corridors = sel.value ? await api(`/api/v1/trials/${trialId}/corridors?norms=${encodeURIComponent(sel.value)}`) : null;
+    } catch (e) { corridors = null; showError("error", e); }
+    await draw();
+  };
+  sel.addEventListener("change", load);
+  if (qs("norms")) { sel.value = qs("norms"); if (sel.value) await load(); }
 }
 
 function notes() {
@@ -126,6 +176,7 @@ async function main() {
     if (result.reference) $("reference-label").hidden = false;
     notes();
     downloads();
+    await normsChoice();
     $("replay").src = `/viewer/viser/?playbackPath=${encodeURIComponent(`/api/v1/trials/${trialId}/replay`)}`;
     await draw();
   } catch (e) {
