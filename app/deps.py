@@ -50,7 +50,12 @@ def get_current_user(
 ) -> User:
     """The user behind ``Authorization: Bearer <token>`` or the browser session cookie; else 401."""
     secret = creds.credentials if creds is not None else request.cookies.get(SESSION_COOKIE)
-    return auth_service.authenticate_token(db, secret)
+    user = auth_service.authenticate_token(db, secret)
+    # End the auth transaction here, in this worker thread: its connection goes back to the pool
+    # while the route waits for a request body or reads a C3D (held, 200 concurrent uploads
+    # exhausted the pool: scripts/reliability/load_upload.py). The route's queries start afresh.
+    db.commit()
+    return user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]

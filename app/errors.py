@@ -11,6 +11,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import CoreError
@@ -123,6 +124,12 @@ def install_error_handlers(app: FastAPI) -> None:
         # An id or number beyond the database's integer range (SQLite 64-bit, PostgreSQL 32-bit).
         log.info("out-of-range value on %s %s: %s", request.method, request.url.path, type(exc).__name__)
         return _json(422, "invalid_input", "a number in the request is out of range (ids are < 2**31)")
+
+    @app.exception_handler(PoolTimeout)
+    async def _busy(request: Request, exc: Exception) -> JSONResponse:
+        # Every database connection stayed busy for the pool timeout: overload, not a bug; say when.
+        log.warning("database pool exhausted on %s %s", request.method, request.url.path)
+        return _json(503, "busy", "the service is busy; retry shortly", {"Retry-After": "5"})
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -155,12 +155,14 @@ def upload(
 
     A static-only upload (kind="static") is stored without a job.
     """
-    visit = sessions.get(db, user, session_id)
     if kind not in ("walking", "static"):
         raise ParameterError("kind", "must be 'walking' or 'static'")
     plate_map = parse_plates(plates)
     labels = parse_label_map(label_map)
+    # The slow reads first, before the first query takes a database connection for the request.
     core_trial = read_trial(file.data)
+    static_trial = read_trial(static.data) if static is not None and kind != "static" else None
+    visit = sessions.get(db, user, session_id)
     if core_trial.n_frames == 0 or not core_trial.markers.labels:
         raise MissingDataError(f"{file.name}: the file has no marker frames")
     if kind == "static":
@@ -175,8 +177,7 @@ def upload(
         if unknown:
             raise ParameterError("plates", f"no plate {unknown[0]} in the file (it has {sorted(known)})")
     static_row = None
-    if static is not None:
-        static_trial = read_trial(static.data)
+    if static is not None and static_trial is not None:
         if static_trial.n_frames == 0 or not static_trial.markers.labels:
             raise MissingDataError(f"{static.name}: the static file has no marker frames")
         static_row = _store(db, user, visit.id, static, static_trial, kind="static")

@@ -8,7 +8,7 @@ from scripts.reliability.load_upload import run
 
 
 def test_concurrent_uploads_and_large_upload_memory() -> None:
-    n = 40
+    n = 100  # above the pool (5 + 10): before the deps fix, 40 of 80 concurrent uploads timed out (500)
     s = run(n, drain=False, large_mb=[40, 230], workers=0)
     assert s["statuses"] == {"202": n}, s
     assert s["distinct_trial_ids"] == n and s["trial_rows"] == n and s["distinct_sha256"] == n, s
