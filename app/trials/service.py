@@ -5,8 +5,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy.orm import Session
@@ -60,7 +62,17 @@ def read_trial(data: bytes) -> CoreTrial:
     from core.io.c3d import check_c3d_bytes, read_c3d_isolated
 
     check_c3d_bytes(data)
-    return read_c3d_isolated(data, timeout_s=READ_TIMEOUT_S, memory_mb=_address_space_mb() + READ_MEMORY_MB)
+    # The parent owns the temporary file: a child that ezc3d crashes (SIGSEGV) or that is killed on
+    # timeout never runs its clean-up, and each such upload used to leave its bytes in /tmp.
+    fd, name = tempfile.mkstemp(prefix="gaitid-upload-", suffix=".c3d")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return read_c3d_isolated(
+            Path(name), timeout_s=READ_TIMEOUT_S, memory_mb=_address_space_mb() + READ_MEMORY_MB
+        )
+    finally:
+        os.unlink(name)
 
 
 def parse_plates(text: str | None) -> dict[int, str] | None:

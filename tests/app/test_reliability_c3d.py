@@ -112,3 +112,21 @@ def test_errors_with_other_constructor_arguments_cross_the_isolation_pipe(
     r = upload(client, account, session_id, data)
     assert r.status_code == 422, r.text
     assert r.json()["error"] == "invalid_parameter"
+
+
+def test_a_crashing_read_leaves_no_temporary_file(
+    client: TestClient, account: Account, tmp_path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    """The isolated child wrote the upload to a temporary file and removed it in a `finally` that a
+    SIGSEGV never reaches: every crashing upload left its bytes in /tmp (found after the fuzz)."""
+    import tempfile
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    _, session_id = make_session(client, account)
+    r = upload(client, account, session_id, _ezc3d_crasher())
+    assert r.status_code == 422 and "crashed" in r.json()["detail"]
+    r = upload(client, account, session_id, c3d("PiGKad_Motion.c3d"))
+    assert r.status_code == 202
+    assert list(scratch.iterdir()) == []
