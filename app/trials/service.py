@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import tempfile
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,12 @@ READ_TIMEOUT_S = 30.0
 READ_MEMORY_MB = 1024  # on top of the server's own address space, which the child inherits
 
 
+# At most this many reader children at once: with 200 concurrent uploads, 200 forks shared two cores
+# and 2 valid files were refused when their read passed the 30 s timeout (load_upload.py). Waiting
+# here does not count against the timeout.
+_READERS = threading.BoundedSemaphore(max(2, os.cpu_count() or 2))
+
+
 def _address_space_mb() -> int:
     try:
         with open("/proc/self/statm") as fh:
@@ -68,9 +75,10 @@ def read_trial(data: bytes) -> CoreTrial:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        return read_c3d_isolated(
-            Path(name), timeout_s=READ_TIMEOUT_S, memory_mb=_address_space_mb() + READ_MEMORY_MB
-        )
+        with _READERS:
+            return read_c3d_isolated(
+                Path(name), timeout_s=READ_TIMEOUT_S, memory_mb=_address_space_mb() + READ_MEMORY_MB
+            )
     finally:
         os.unlink(name)
 

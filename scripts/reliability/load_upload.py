@@ -105,6 +105,12 @@ def run(n: int, *, drain: bool, large_mb: list[int], workers: int) -> dict[str, 
                 for code, _, _ in results:
                     codes[str(code)] = codes.get(str(code), 0) + 1
                 lat = sorted(dt for _, dt, _ in results)
+                refusals: dict[str, int] = {}
+                for code, _, b in results:
+                    if code != 202:
+                        key = f"{code} {b.get('error')}: {b.get('detail')}"
+                        refusals[key] = refusals.get(key, 0) + 1
+                summary["refusals"] = refusals
                 trial_ids = [b.get("trial_id") for c, _, b in results if c == 202]
                 job_ids = [b.get("job_id") for c, _, b in results if c == 202]
                 con = sqlite3.connect(url.removeprefix("sqlite:///"))
