@@ -54,7 +54,7 @@ def test_sessions_and_delete_counts(client: TestClient, account: Account) -> Non
     sid = client.post(
         "/api/v1/subjects", json={"name": "P", "mass_kg": 60, "height_m": 1.6}, headers=h
     ).json()["id"]
-    params = {"added_masses": [{"segment": "left_shank", "mass_kg": 4.0}]}  # a valid P.json (checked on create)
+    params = {"added_masses": [{"segment": "left_shank", "mass_kg": 4.0}]}  # valid P.json (checked)
     r = client.post(
         f"/api/v1/subjects/{sid}/sessions",
         json={"label": "4 kg left shank", "date": "2024-05-01", "params": params},
