@@ -94,6 +94,7 @@ def _document_errors(app: FastAPI) -> None:
 
 def install_error_handlers(app: FastAPI) -> None:
     _document_errors(app)
+
     @app.exception_handler(DomainError)
     async def _domain(_request: Request, exc: DomainError) -> JSONResponse:
         headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
