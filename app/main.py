@@ -65,7 +65,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             job_mode.close_queue(queue)
             engine.dispose()
 
-    app = FastAPI(title="gaitid", version="0.1.0", openapi_url="/openapi.json", lifespan=lifespan)
+    # No /docs or /redoc: FastAPI's pages load Swagger UI / ReDoc from a CDN, and nothing here may
+    # reach the internet at run time. The schema itself is served at /openapi.json.
+    app = FastAPI(
+        title="gaitid", version="0.1.0", openapi_url="/openapi.json", docs_url=None, redoc_url=None,
+        lifespan=lifespan,
+    )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)

@@ -21,15 +21,6 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 # A response that does not set its own policy (JSON, downloads, the index page) gets this one:
 # nothing may load from it, nothing may frame it.
 DEFAULT_CSP = "default-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
-# FastAPI's /docs and /redoc pages load Swagger UI / ReDoc from its CDN with an inline bootstrap script.
-DOCS_CSP = (
-    "default-src 'none'; script-src 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-    "font-src https://fonts.gstatic.com; "
-    "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
-    "worker-src blob:; connect-src 'self'; base-uri 'none'; frame-ancestors 'none'"
-)
-DOCS_PATHS = ("/docs", "/redoc")
 SECURITY_HEADERS = {
     "x-content-type-options": "nosniff",
     "x-frame-options": "SAMEORIGIN",  # legacy browsers; CSP frame-ancestors is the rule for others
@@ -48,8 +39,7 @@ class SecurityHeadersMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        path = scope.get("path", "")
-        csp = DOCS_CSP if path.startswith(DOCS_PATHS) else DEFAULT_CSP
+        csp = DEFAULT_CSP
 
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":

@@ -19,8 +19,15 @@ def _check_headers(r, *, page: bool) -> None:  # type: ignore[no-untyped-def]
         assert "default-src 'none'" in csp, (r.url, csp)  # scripts only where a policy allows them
 
 
+def test_no_cdn_backed_docs_pages(client: TestClient) -> None:
+    """FastAPI's /docs and /redoc would load Swagger UI from a CDN: they are off."""
+    for path in ("/docs", "/redoc"):
+        assert client.get(path).status_code == 404
+    assert client.get("/openapi.json").status_code == 200
+
+
 def test_headers_on_pages_api_errors_and_downloads(client: TestClient, account: Account) -> None:
-    for path in ("/", "/ui/", "/ui/login", "/ui/trial", "/viewer/viser/", "/docs"):
+    for path in ("/", "/ui/", "/ui/login", "/ui/trial", "/viewer/viser/"):
         r = client.get(path)
         assert r.status_code == 200, path
         _check_headers(r, page=True)

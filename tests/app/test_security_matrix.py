@@ -24,9 +24,6 @@ from tests.app.conftest import Account, upload, wait_job
 PUBLIC = {
     ("GET", "/"),
     ("GET", "/openapi.json"),
-    ("GET", "/docs"),
-    ("GET", "/docs/oauth2-redirect"),
-    ("GET", "/redoc"),
     ("GET", "/api/v1/health"),
     ("GET", "/metrics"),  # job counts by kind/status/error code only (app/metrics.py)
     ("POST", "/api/v1/auth/token"),
