@@ -15,11 +15,11 @@ from tests.app.conftest import Account
 
 
 def test_jobs_survive_random_sigkills_of_worker_and_server() -> None:
-    # 4 jobs cannot all finish inside the first victim's 1.5-3.5 s (process start alone takes 1-2
+    # 6 jobs cannot all finish inside the first victim's 1.5-3.5 s (process start alone takes 1-2
     # s here), so at least one SIGKILL lands whatever the machine's speed; often several do.
-    s = run(4, 5, kill_after=(1.5, 3.5), budget_s=90)
-    assert s["job_status"] == {"done": 4}, s
-    assert s["trials_with_exactly_one_result"] == 4 and s["trials_with_several_results"] == 0, s
+    s = run(6, 5, kill_after=(1.5, 3.5), budget_s=90)
+    assert s["job_status"] == {"done": 6}, s
+    assert s["trials_with_exactly_one_result"] == 6 and s["trials_with_several_results"] == 0, s
     assert sum(s["victims_killed"].values()) >= 1, s
 
 
