@@ -10,7 +10,7 @@ import logging
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import DataError
+from sqlalchemy.exc import DataError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -131,6 +131,16 @@ def install_error_handlers(app: FastAPI) -> None:
         # Every database connection stayed busy for the pool timeout: overload, not a bug; say when.
         log.warning("database pool exhausted on %s %s", request.method, request.url.path)
         return _json(503, "busy", "the service is busy; retry shortly", {"Retry-After": "5"})
+
+    @app.exception_handler(OperationalError)
+    async def _locked(request: Request, exc: OperationalError) -> JSONResponse:
+        # SQLite: another writer held the lock past the busy timeout. Overload, not a bug.
+        if "database is locked" in str(exc.orig) or "database is busy" in str(exc.orig):
+            log.warning("database locked past the busy timeout on %s %s", request.method, request.url.path)
+            return _json(503, "busy", "the database is busy (locked by another writer); retry shortly",
+                         {"Retry-After": "5"})
+        log.exception("database error on %s %s", request.method, request.url.path)
+        return _json(500, "internal_error", "internal error; the server log has the details")
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -45,7 +45,9 @@ ROUTERS: list[APIRouter] = [
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
-    engine = make_engine(settings.resolved_database_url)
+    engine = make_engine(
+        settings.resolved_database_url, sqlite_busy_timeout_s=settings.sqlite_busy_timeout_seconds
+    )
     queue = job_mode.make_queue(settings, engine)  # GAITID_QUEUE: database or procrastinate
 
     @asynccontextmanager

@@ -31,6 +31,9 @@ class Settings(BaseSettings):
         description="job engine: 'database' (the jobs table, in-process wake-up) or 'procrastinate' "
         "(PostgreSQL only: workers on any host, LISTEN/NOTIFY dispatch)",
     )
+    sqlite_busy_timeout_seconds: float = Field(
+        default=30.0, gt=0, description="SQLite: how long a write waits for another writer's lock"
+    )
     queue_name: str = Field(default="gaitid", description="procrastinate queue the jobs go to")
     sweep_interval_seconds: float = Field(
         default=5.0, description="procrastinate mode: how often each worker requeues expired leases"

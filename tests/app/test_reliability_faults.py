@@ -66,3 +66,27 @@ def test_concurrent_writers_through_the_api(client: TestClient, account: Account
         t.join()
     assert not errors, errors[:5]
     assert len(client.get("/api/v1/subjects", headers=account.headers).json()) == 90
+
+
+def test_sqlite_lock_held_past_the_busy_timeout_is_a_503_not_a_500(
+    settings, account: Account, database_url: str
+) -> None:
+    if not database_url.startswith("sqlite"):
+        return
+    from app.main import create_app
+
+    short = settings.model_copy(update={"sqlite_busy_timeout_seconds": 0.3, "workers": 0})
+    with TestClient(create_app(short), raise_server_exceptions=False) as client:
+        other = sqlite3.connect(database_url.removeprefix("sqlite:///"), timeout=1, check_same_thread=False)
+        other.execute("BEGIN IMMEDIATE")
+        other.execute("INSERT INTO labs (name, created_at) VALUES ('other2', '2026-01-01 00:00:00')")
+        try:
+            r = client.post(
+                "/api/v1/subjects", json={"name": "S", "mass_kg": 70, "height_m": 1.7}, headers=account.headers
+            )
+        finally:
+            other.rollback()
+            other.close()
+    assert r.status_code == 503, r.text
+    assert r.json()["error"] == "busy" and "locked" in r.json()["detail"]
+    assert r.headers["retry-after"] == "5"
