@@ -81,9 +81,8 @@ def test_sqlite_lock_held_past_the_busy_timeout_is_a_503_not_a_500(
         other.execute("BEGIN IMMEDIATE")
         other.execute("INSERT INTO labs (name, created_at) VALUES ('other2', '2026-01-01 00:00:00')")
         try:
-            r = client.post(
-                "/api/v1/subjects", json={"name": "S", "mass_kg": 70, "height_m": 1.7}, headers=account.headers
-            )
+            body = {"name": "S", "mass_kg": 70, "height_m": 1.7}
+            r = client.post("/api/v1/subjects", json=body, headers=account.headers)
         finally:
             other.rollback()
             other.close()
