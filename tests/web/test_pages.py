@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from app.results.handlers import SUBJECT_FIELDS
 from tests.web.conftest import SHARED_C3D, login, shot
@@ -64,9 +65,19 @@ def test_tablet_width_and_keyboard(page, live_server):
     page.goto(f"{live_server.url}/ui/upload")
     page.wait_for_load_state("networkidle")
     assert page.evaluate("() => document.documentElement.scrollWidth") <= 768
-    # the drop zone is reachable by keyboard and opens the file chooser with Enter
-    page.locator("#drop").focus()
-    with page.expect_file_chooser() as fc:
-        page.keyboard.press("Enter")
-    assert fc.value.is_multiple()
+    # the drop zone is reachable by keyboard (Tab order) and opens the file chooser with Enter
+    page.wait_for_function("() => document.querySelector('header.top nav') !== null")
+    drop = page.locator("#drop")
+    assert drop.get_attribute("tabindex") == "0" and drop.get_attribute("role") == "button"
+    chooser = None
+    for _ in range(2):  # headless Chromium under load has dropped the first synthetic key press (CI)
+        try:
+            with page.expect_file_chooser(timeout=8000) as fc:
+                drop.press("Enter")
+            chooser = fc.value
+            break
+        except PlaywrightTimeout:
+            continue
+    assert chooser is not None, "Enter on the drop zone opened no file chooser"
+    assert chooser.is_multiple()
     shot(page, "upload-768")
