@@ -39,8 +39,6 @@ from core.trial import Event, Subject, Trial
 SCHEMA = "gaitid.result/1"
 SIDES: tuple[str, str] = ("left", "right")
 JOINTS = ("hip", "knee", "ankle")
-DISTAL = {"hip": "thigh", "knee": "shank", "ankle": "foot"}
-PROXIMAL = {"hip": "pelvis", "knee": "thigh", "ankle": "shank"}
 # Internal moment resolved in the distal frame (x anterior, y left, z up) -> clinical planes.
 # Sagittal: extensor + at hip and knee, plantarflexor + at ankle: +My, -My, +My.
 SAGITTAL_SIGN = {"hip": 1.0, "knee": -1.0, "ankle": 1.0}
