@@ -35,12 +35,12 @@ from sqlalchemy.engine import make_url  # noqa: E402
 
 from app.auth import service as auth_service  # noqa: E402
 from app.db import make_engine, make_sessionmaker  # noqa: E402
-from app.jobs import repository as jobs_repo  # noqa: E402
 from app.main import create_app  # noqa: E402
 from app.migrate import upgrade  # noqa: E402
-from app.models import Job, Trial  # noqa: E402
+from app.models import Job  # noqa: E402
 from app.settings import Settings  # noqa: E402
 from core.demo import make_demo_c3d_bytes  # noqa: E402
+from scripts.queue_fill import copy_trial_jobs  # noqa: E402
 
 PLUGIN = '["tests.app.test_scale_plugin"]'
 
@@ -79,24 +79,7 @@ def _populate(url: str, mode: str, kind: str, n: int) -> list[int]:
         assert r.status_code == 202, r.text
         first_trial, first_job = r.json()["trial_id"], r.json()["job_id"]
         with sessions() as db:
-            db.execute(text("UPDATE jobs SET kind = :k WHERE id = :i"), {"k": kind, "i": first_job})
-            src = db.get(Trial, first_trial)
-            assert src is not None
-            ids = [first_job]
-            for _ in range(n - 1):
-                t = Trial(
-                    lab_id=src.lab_id,
-                    session_id=src.session_id,
-                    kind="walking",
-                    original_name=src.original_name,
-                    size_bytes=src.size_bytes,
-                    sha256=src.sha256,
-                    data=src.data,
-                    summary=src.summary,
-                )
-                db.add(t)
-                db.flush()
-                ids.append(jobs_repo.add(db, lab_id=src.lab_id, kind=kind, trial_id=t.id, max_attempts=3).id)
+            ids = copy_trial_jobs(db, first_trial=first_trial, first_job=first_job, n=n, kind=kind)
             db.commit()
         client.app.state.queue.enqueue(ids)  # type: ignore[attr-defined]
     engine.dispose()

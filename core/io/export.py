@@ -121,8 +121,10 @@ def _storage(
     return "\n".join(lines) + "\n"
 
 
-def opensim_angles_mot(doc: Mapping[str, Any]) -> str:
-    """Joint angles (deg) as an OpenSim .mot; NaN where gaitid has no value."""
+def _opensim_columns(
+    doc: Mapping[str, Any], key: str, suffix: str, signs: Sequence[float]
+) -> tuple[list[str], list[list[Any]]]:
+    """time + one column per side, joint and OpenSim coordinate of ``doc["sides"][side][key]``."""
     time_s = list(doc["time_s"])
     n = len(time_s)
     header, cols = ["time"], [time_s]
@@ -130,11 +132,17 @@ def opensim_angles_mot(doc: Mapping[str, Any]) -> str:
         sd = doc["sides"].get(side)
         if sd is None:
             continue
-        s = side[0]
         for joint in JOINTS:
             for k, coord in enumerate(OPENSIM_COORDS[joint]):
-                header.append(f"{coord}_{s}")
-                cols.append(_component(sd.get("angles_deg", {}).get(joint), k, n))
+                header.append(f"{coord}_{side[0]}{suffix}")
+                comp = _component(sd.get(key, {}).get(joint), k, n)
+                cols.append([None if v is None else signs[k] * v for v in comp])
+    return header, cols
+
+
+def opensim_angles_mot(doc: Mapping[str, Any]) -> str:
+    """Joint angles (deg) as an OpenSim .mot; NaN where gaitid has no value."""
+    header, cols = _opensim_columns(doc, "angles_deg", "", (1.0, 1.0, 1.0))
     notes = [
         "# gaitid joint angles, deg: flexion +, adduction +, internal rotation +, knee flexion +, "
         "ankle dorsiflexion +"
@@ -144,20 +152,7 @@ def opensim_angles_mot(doc: Mapping[str, Any]) -> str:
 
 def opensim_moments_sto(doc: Mapping[str, Any]) -> str:
     """Joint moments (N·m) as an OpenSim .sto of generalised forces (positive along the coordinate)."""
-    time_s = list(doc["time_s"])
-    n = len(time_s)
-    header, cols = ["time"], [time_s]
-    for side in SIDES:
-        sd = doc["sides"].get(side)
-        if sd is None:
-            continue
-        s = side[0]
-        for joint in JOINTS:
-            for k, coord in enumerate(OPENSIM_COORDS[joint]):
-                header.append(f"{coord}_{s}_moment")
-                sign = OPENSIM_MOMENT_SIGN[k]
-                comp = _component(sd.get("moments_nm", {}).get(joint), k, n)
-                cols.append([None if v is None else sign * v for v in comp])
+    header, cols = _opensim_columns(doc, "moments_nm", "_moment", OPENSIM_MOMENT_SIGN)
     notes = [
         "# gaitid inverse dynamics, N.m, generalised forces positive along each coordinate "
         "(flexor, adductor, internal rotator, knee flexor, ankle dorsiflexor +)"

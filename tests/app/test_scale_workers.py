@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import func, select, text, update
+from sqlalchemy import func, select, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 
@@ -25,9 +25,10 @@ from app.jobs import repository as jobs_repo
 from app.jobs.mode import mask_url
 from app.jobs.procrastinate_queue import QueueConfigError
 from app.main import create_app
-from app.models import Job, Result, Trial
+from app.models import Job, Result
 from app.settings import Settings
 from core.demo import make_demo_c3d_bytes
+from scripts.queue_fill import copy_trial_jobs
 from tests.app.conftest import PG_URL, REPO, Account, make_session, upload, wait_job
 
 pg_only = pytest.mark.skipif(
@@ -77,24 +78,7 @@ def _populate(settings: Settings, client: TestClient, acc: Account, n: int, kind
     first_trial, first_job = up.json()["trial_id"], up.json()["job_id"]
     engine = make_engine(settings.resolved_database_url)
     with make_sessionmaker(engine)() as db:
-        db.execute(update(Job).where(Job.id == first_job).values(kind=kind))
-        src = db.get(Trial, first_trial)
-        assert src is not None
-        ids = [first_job]
-        for _ in range(n - 1):
-            t = Trial(
-                lab_id=src.lab_id,
-                session_id=src.session_id,
-                kind="walking",
-                original_name=src.original_name,
-                size_bytes=src.size_bytes,
-                sha256=src.sha256,
-                data=src.data,
-                summary=src.summary,
-            )
-            db.add(t)
-            db.flush()
-            ids.append(jobs_repo.add(db, lab_id=src.lab_id, kind=kind, trial_id=t.id, max_attempts=3).id)
+        ids = copy_trial_jobs(db, first_trial=first_trial, first_job=first_job, n=n, kind=kind)
         db.commit()
     engine.dispose()
     client.app.state.queue.enqueue(ids)  # type: ignore[attr-defined]

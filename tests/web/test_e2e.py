@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from app.results.handlers import SUBJECT_FIELDS
 from tests.web.conftest import SHARED_C3D, login, shot
 
 MOTION = SHARED_C3D / "PiGKad_Motion.c3d"
@@ -61,16 +62,7 @@ def uploaded(browser, live_server):  # type: ignore[no-untyped-def]
     _upload(page, live_server, subject="S01", condition="symmetric")
     got = {
         f: page.input_value(f"#{f}")
-        for f in (
-            "mass_kg",
-            "height_m",
-            "leg_length_left_m",
-            "leg_length_right_m",
-            "knee_width_left_m",
-            "knee_width_right_m",
-            "ankle_width_left_m",
-            "ankle_width_right_m",
-        )
+        for f in SUBJECT_FIELDS[:8]  # the form's fields: mass, height, leg lengths, widths
     }
     assert got == {
         "mass_kg": "71",
