@@ -54,8 +54,8 @@ def plate_events(trial: Trial, assignment: PlateAssignment, *, threshold_n: floa
             side = "right"
         else:
             continue
-        fz = by_index[idx].at_analog.force[:, 2]
-        loaded = fz > threshold_n
+        plate = by_index[idx]
+        loaded = plate.vertical_force_analog > max(threshold_n, plate.threshold_n)
         n = loaded.size
         for a, b in _segments(loaded):
             if (b - a) / rate_a < MIN_CONTACT_S:

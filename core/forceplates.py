@@ -12,9 +12,9 @@ Conventions (C3D user guide, as ezc3d and BTK implement them):
 - COP on the surface: p = (-M_Cy / Fz, M_Cx / Fz, 0) in plate axes; free moment T = M_C + F × p
   (along the plate normal). Both only where the lab vertical force exceeds the threshold; below it
   force and free moment are 0 and the COP NaN.
-- Point rate: the channels' wrench (F, M_C) is low-pass filtered at the analog rate with
-  ``core.filtering.lowpass`` and sampled at each point frame's first analog sample; COP and free
-  moment are computed from the filtered values.
+- Point rate: the channels' wrench (F, M_C) goes through an anti-alias FIR to each point frame's
+  first analog sample, then ``core.filtering.lowpass`` at the point rate (the markers' filter);
+  COP and free moment are computed from the filtered values (:func:`to_point_rate`).
 
 Foot assignment (``assign_plates``) and per-foot loads (``foot_wrenches``) are below; see
 docs/c3d-reading.md for the rules.
@@ -22,11 +22,13 @@ docs/c3d-reading.md for the rules.
 
 from __future__ import annotations
 
-import warnings
+import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
+from scipy.signal import firwin, kaiserord, resample_poly
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
 from core.filtering import FilterSpec, lowpass
@@ -49,14 +51,19 @@ _LENGTH_UNITS = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}
 def plate_axes(corners: np.ndarray) -> np.ndarray:
     """(3, 3) plate axes as columns (x, y, z) from corners ``(4, 3)`` (any length unit)."""
     c = np.asarray(corners, dtype=float)
-    x = c[0] - c[1]
-    y = c[0] - c[3]
-    z = np.cross(x, y)
-    nx, nz = np.linalg.norm(x), np.linalg.norm(z)
-    if not (np.isfinite(nx) and np.isfinite(nz)) or nx == 0 or nz == 0:
+    x = (c[0] - c[1]).tolist()
+    y0 = (c[0] - c[3]).tolist()
+    z = _cross3(x, y0)
+    nx, nz = math.hypot(*x), math.hypot(*z)
+    if not (math.isfinite(nx) and math.isfinite(nz)) or nx == 0 or nz == 0:
         raise UnsupportedPlateError("FORCE_PLATFORM:CORNERS are degenerate (the corners do not span a plane)")
-    y = np.cross(z, x)
-    return np.column_stack([x / nx, y / np.linalg.norm(y), z / nz])
+    y = _cross3(z, x)
+    ny = math.hypot(*y)
+    return np.array([[x[i] / nx, y[i] / ny, z[i] / nz] for i in range(3)])
+
+
+def _cross3(a: list[float], b: list[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def origin_sign_rule(origin: np.ndarray) -> np.ndarray:
@@ -106,33 +113,39 @@ def channels_to_si(
     return v * scale
 
 
-def local_wrench(ch: np.ndarray, *, plate_type: int, origin_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Force ``(n, 3)`` N and moment about the surface centre ``(n, 3)`` N·m, in plate axes.
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(3, 3) S with ``f @ S == np.cross(f, v)`` for rows f."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
-    ch: ``(n, k)`` channels in SI, calibrated (see :func:`channels_to_si`). origin_m: ``(3,)`` m
-    after the sign rule.
+
+def local_wrench(ch: np.ndarray, *, plate_type: int, origin_m: np.ndarray) -> np.ndarray:
+    """``(n, 6)``: force N (columns 0-2) and moment about the surface centre N·m (3-5), plate axes.
+
+    ch: ``(n, k)`` channels in SI, calibrated (see :func:`channels_to_si`); not modified.
+    origin_m: ``(3,)`` m after the sign rule.
     """
     o = np.asarray(origin_m, dtype=float)
+    out = np.empty((len(ch), 6))
     if plate_type == 1:
-        f = ch[:, 0:3]
+        out[:, 0:3] = ch[:, 0:3]
         p = np.column_stack([ch[:, 3], ch[:, 4], np.zeros(len(ch))])
-        t = np.column_stack([np.zeros(len(ch)), np.zeros(len(ch)), ch[:, 5]])
-        return f, np.cross(p, f) + t
+        out[:, 3:6] = np.cross(p, ch[:, 0:3])
+        out[:, 5] += ch[:, 5]
+        return out
     if plate_type == 3:
         fx12, fx34, fy14, fy23, fz1, fz2, fz3, fz4 = ch.T
         a, b, az0 = o
-        f = np.column_stack([fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4])
-        m = np.column_stack(
-            [
-                b * (fz1 + fz2 - fz3 - fz4),
-                a * (fz2 + fz3 - fz1 - fz4),
-                b * (fx34 - fx12) + a * (fy14 - fy23),
-            ]
-        )
-        return f, m + np.cross(f, np.array([0.0, 0.0, az0]))
+        out[:, 0], out[:, 1], out[:, 2] = fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4
+        out[:, 3] = b * (fz1 + fz2 - fz3 - fz4)
+        out[:, 4] = a * (fz2 + fz3 - fz1 - fz4)
+        out[:, 5] = b * (fx34 - fx12) + a * (fy14 - fy23)
+        out[:, 3:6] += out[:, 0:3] @ _skew(np.array([0.0, 0.0, az0]))
+        return out
     if plate_type in (2, 4):
-        f = ch[:, 0:3]
-        return f, ch[:, 3:6] + np.cross(f, o)
+        out[:] = ch[:, 0:6]
+        out[:, 3:6] += out[:, 0:3] @ _skew(o)
+        return out
     raise UnsupportedPlateError(f"force plate type {plate_type} is not supported (types 1-4 are)")
 
 
@@ -156,15 +169,45 @@ def lab_wrench(
     if also_loaded is not None:
         loaded &= also_loaded
     fz_loc = np.where(loaded, f_local[:, 2], 1.0)
-    p_loc = np.column_stack([-m_local[:, 1] / fz_loc, m_local[:, 0] / fz_loc, np.zeros(len(f))])
-    t_loc = m_local + np.cross(f_local, p_loc)
-    t_loc[:, 0:2] = 0.0  # exactly zero by construction; drop rounding residue
-    cop = p_loc @ axes.T + centre_m
-    free = t_loc @ axes.T
+    px = -m_local[:, 1] / fz_loc
+    py = m_local[:, 0] / fz_loc
+    tz = np.where(loaded, m_local[:, 2] + f_local[:, 0] * py - f_local[:, 1] * px, 0.0)
+    cop = np.multiply.outer(px, axes[:, 0]) + np.multiply.outer(py, axes[:, 1]) + centre_m
     cop[~loaded] = np.nan
-    f = np.where(loaded[:, None], f, 0.0)
-    free[~loaded] = 0.0
+    free = np.multiply.outer(tz, axes[:, 2])  # free moment along the plate normal, zero where unloaded
+    f[~loaded] = 0.0
     return Wrench(force=f, cop=cop, free_moment=free, loaded=loaded)
+
+
+def plate_local_wrench(
+    channels: np.ndarray,
+    *,
+    units: tuple[str, ...] | list[str],
+    plate_type: int,
+    origin: np.ndarray,
+    cal_matrix: np.ndarray | None = None,
+    zero_frames: tuple[int, int] | None = None,
+    samples_per_frame: int,
+    n_frames: int,
+) -> np.ndarray:
+    """One plate's ``(n, 6)`` force N and moment about the surface centre N·m, plate axes.
+
+    channels: ``(n_frames * samples_per_frame, k)`` the plate's channels, scaled as in the file,
+    in ``units`` (ANALOG:UNITS per channel). origin: ``(3,)`` m as stored (the sign rule is applied
+    here). zero_frames: FORCE_PLATFORM:ZERO, 1-based inclusive point frames whose mean is removed
+    from every channel (None or an empty range: no removal). Independent of the lab frame.
+    """
+    ch = channels_to_si(channels, units, plate_type, cal_matrix)
+    if zero_frames is not None:
+        first, last = zero_frames
+        last = min(last, n_frames)
+        if 1 <= first <= last:
+            window = ch[(first - 1) * samples_per_frame : last * samples_per_frame]
+            if plate_type == 1:
+                window = window.copy()
+                window[:, 3:5] = 0.0  # COP channels are positions, not offsets
+            ch = ch - window.mean(axis=0)
+    return local_wrench(ch, plate_type=plate_type, origin_m=origin_sign_rule(origin))
 
 
 def plate_wrenches(
@@ -184,86 +227,136 @@ def plate_wrenches(
 ) -> tuple[Wrench, Wrench]:
     """One plate's wrench per analog sample and per point frame, in the frame of ``corners_m``.
 
-    channels: ``(n_frames * samples_per_frame, k)`` the plate's channels, scaled as in the file,
-    in ``units`` (ANALOG:UNITS per channel). corners_m: ``(4, 3)`` m. origin: ``(3,)`` m as
-    stored (the sign rule is applied here). zero_frames: FORCE_PLATFORM:ZERO, 1-based inclusive
-    point frames whose mean is removed from every channel (None or an empty range: no removal).
-    spec: the low-pass filter applied before sampling at the point rate (None: ``FilterSpec()``).
-    Returns ``(at_analog, at_points)``.
+    :func:`plate_local_wrench` (same arguments) then :func:`plates_at_points`. corners_m:
+    ``(4, 3)`` m. Returns ``(at_analog, at_points)``.
+    """
+    fm = plate_local_wrench(
+        channels, units=units, plate_type=plate_type, origin=origin, cal_matrix=cal_matrix,
+        zero_frames=zero_frames, samples_per_frame=samples_per_frame, n_frames=n_frames,
+    )  # fmt: skip
+    at_points = plates_at_points(
+        [fm], corners_m=[corners_m], samples_per_frame=samples_per_frame, n_frames=n_frames,
+        analog_rate_hz=analog_rate_hz, threshold_n=threshold_n, spec=spec,
+    )[0]  # fmt: skip
+    axes, centre = plate_axes(corners_m), np.asarray(corners_m, dtype=float).mean(axis=0)
+    return lab_wrench(fm[:, 0:3], fm[:, 3:6], axes=axes, centre_m=centre, threshold_n=threshold_n), at_points
+
+
+def plates_at_points(
+    local: list[np.ndarray],
+    *,
+    corners_m: list[np.ndarray],
+    samples_per_frame: int,
+    n_frames: int,
+    analog_rate_hz: float,
+    threshold_n: float = 20.0,
+    spec: FilterSpec | None = None,
+) -> list[Wrench]:
+    """Per plate the lab wrench at the point rate from its local force and moment.
+
+    local: per plate ``(n_frames * samples_per_frame, 6)`` N, N·m in plate axes
+    (:func:`plate_local_wrench`). corners_m: per plate ``(4, 3)`` m in the lab. threshold_n:
+    vertical force (N) above which a plate is loaded. spec: the kinematics filter, applied at the
+    point rate (None: ``FilterSpec()``); the loaded plates are filtered together (the filter works
+    per channel, so this equals one call per plate). A frame is loaded where the filtered and the
+    unfiltered vertical force (at its first analog sample) are above the threshold: the low-pass
+    spreads force onto frames before touch-down, where M/F is meaningless. A plate never loaded at
+    the analog rate is so at every frame.
     """
     if threshold_n < 0 or not np.isfinite(threshold_n):
         raise ParameterError("cop_threshold_n", f"must be a finite force >= 0 N, got {threshold_n!r}")
-    ch = channels_to_si(channels, units, plate_type, cal_matrix)
-    if zero_frames is not None:
-        first, last = zero_frames
-        last = min(last, n_frames)
-        if 1 <= first <= last:
-            window = ch[(first - 1) * samples_per_frame : last * samples_per_frame]
-            if plate_type == 1:
-                window = window.copy()
-                window[:, 3:5] = 0.0  # COP channels are positions, not offsets
-            ch = ch - window.mean(axis=0)
-    o = origin_sign_rule(origin)
-    axes = plate_axes(corners_m)
-    centre = np.asarray(corners_m, dtype=float).mean(axis=0)
-    f_loc, m_loc = local_wrench(ch, plate_type=plate_type, origin_m=o)
-    at_analog = lab_wrench(f_loc, m_loc, axes=axes, centre_m=centre, threshold_n=threshold_n)
-
+    spec = spec or FilterSpec()
+    point_rate = analog_rate_hz / samples_per_frame
+    geometry = [(plate_axes(c), np.asarray(c, dtype=float).mean(axis=0)) for c in corners_m]
     idx = np.arange(n_frames) * samples_per_frame
-    both = filtered_windows(np.hstack([f_loc, m_loc]), at_analog.loaded, analog_rate_hz, spec or FilterSpec())
-    f_pt, m_pt = both[idx, 0:3], both[idx, 3:6]
-    # A frame counts as loaded only if the unfiltered force at that instant is above the threshold
-    # too: the low-pass spreads the force onto frames before touch-down, where M/F is meaningless.
-    at_points = lab_wrench(
-        f_pt, m_pt, axes=axes, centre_m=centre, threshold_n=threshold_n, also_loaded=at_analog.loaded[idx]
-    )
-    return at_analog, at_points
-
-
-FILTER_PAD_S = 0.5  # unloaded signal kept on each side of a contact when filtering
-
-
-def filtered_windows(x: np.ndarray, loaded: np.ndarray, rate_hz: float, spec: FilterSpec) -> np.ndarray:
-    """Low-pass ``x`` (n, k) only around the loaded runs (padded by ``FILTER_PAD_S``); raw elsewhere.
-
-    Equivalent to filtering the whole record where it matters (loaded samples): the filter's impulse
-    response at gait cutoffs has decayed long before the pad ends (tests check < 0.01 N), and the
-    point-rate wrench is zero wherever the unfiltered force is below the threshold anyway.
-    """
-    out = x.copy()
-    pad = int(round(FILTER_PAD_S * rate_hz))
-    n = len(x)
-    windows: list[list[int]] = []
-    for a, b in _segments(loaded):
-        lo, hi = max(0, a - pad), min(n, b + pad)
-        if windows and lo <= windows[-1][1]:
-            windows[-1][1] = hi
-        else:
-            windows.append([lo, hi])
-    for lo, hi in windows:
-        out[lo:hi] = lowpass(x[lo:hi], rate_hz, spec)
+    raw_loaded = [(fm[:, 0:3] @ axes[2]) > threshold_n for fm, (axes, _) in zip(local, geometry, strict=True)]
+    used = [k for k, on in enumerate(raw_loaded) if on.any()]
+    out = [_unloaded(n_frames) for _ in local]
+    if not used:
+        return out
+    decimated = [decimate_to_frames(local[k], samples_per_frame, point_rate, spec)[:n_frames] for k in used]
+    both = decimated[0] if len(used) == 1 else np.hstack(decimated)
+    if spec.method != "none":
+        both = lowpass(both, point_rate, spec)
+    for j, k in enumerate(used):
+        axes, centre = geometry[k]
+        pt = both[:, 6 * j : 6 * j + 6]
+        out[k] = lab_wrench(
+            pt[:, 0:3], pt[:, 3:6], axes=axes, centre_m=centre, threshold_n=threshold_n,
+            also_loaded=raw_loaded[k][idx],
+        )  # fmt: skip
     return out
 
 
-def push_direction(
-    channels: np.ndarray,
-    *,
-    units: tuple[str, ...] | list[str],
-    plate_type: int,
-    corners: np.ndarray,
-    origin: np.ndarray,
-    cal_matrix: np.ndarray | None = None,
-) -> tuple[np.ndarray, float]:
+def _unloaded(n: int) -> Wrench:
+    return Wrench(
+        force=np.zeros((n, 3)), cop=np.full((n, 3), np.nan), free_moment=np.zeros((n, 3)),
+        loaded=np.zeros(n, dtype=bool),
+    )  # fmt: skip
+
+
+ANTIALIAS_ATTENUATION_DB = 80.0  # what may fold into the kept band is attenuated at least this much
+
+
+@lru_cache(maxsize=64)
+def antialias_taps(samples_per_frame: int, point_rate_hz: float, passband_hz: float) -> np.ndarray:
+    """Linear-phase FIR (odd length, unit DC gain) for decimating by ``samples_per_frame``.
+
+    Flat (ripple < 1e-4) up to ``passband_hz``, at least ``ANTIALIAS_ATTENUATION_DB`` down from
+    ``point_rate_hz - passband_hz`` on: the frequencies that would fold into the passband. Kaiser
+    window design (``scipy.signal.kaiserord`` / ``firwin``) at the analog rate.
+    """
+    rate = samples_per_frame * point_rate_hz
+    width = max(point_rate_hz - 2.0 * passband_hz, 0.1 * point_rate_hz)
+    numtaps, beta = kaiserord(ANTIALIAS_ATTENUATION_DB, width / (0.5 * rate))
+    numtaps += 1 - numtaps % 2
+    cutoff = passband_hz + 0.5 * width
+    taps = np.asarray(firwin(numtaps, cutoff, window=("kaiser", beta), fs=rate))
+    taps.flags.writeable = False  # shared by the cache
+    return taps
+
+
+def to_point_rate(
+    x: np.ndarray, samples_per_frame: int, point_rate_hz: float, spec: FilterSpec
+) -> np.ndarray:
+    """Analog samples ``(n_frames * samples_per_frame, k)`` -> ``(n_frames, k)`` at the point rate.
+
+    Two stages: :func:`decimate_to_frames` (anti-alias FIR, zero phase, so sample
+    ``i * samples_per_frame`` becomes frame ``i``), then ``core.filtering.lowpass`` at the POINT
+    rate with ``spec``, the very filter the markers get, so kinetics and kinematics see one
+    transfer function. ``"none"``: each frame's first analog sample, unfiltered (what Plug-in Gait
+    reports; no protection against aliasing: the caller asked for no filter).
+    """
+    y = decimate_to_frames(x, samples_per_frame, point_rate_hz, spec)
+    return y if spec.method == "none" else lowpass(y, point_rate_hz, spec)
+
+
+def decimate_to_frames(
+    x: np.ndarray, samples_per_frame: int, point_rate_hz: float, spec: FilterSpec
+) -> np.ndarray:
+    """Anti-alias FIR (:func:`antialias_taps`) evaluated at each frame's first analog sample.
+
+    x: ``(n_frames * samples_per_frame, k)``; returns ``(n_frames, k)``. Flat to twice the
+    cutoff of ``spec`` (at most 0.4 x the point rate), so the kinematics filter that follows
+    decides the response; frequencies that would fold below that are 80 dB down. ``"none"``: the
+    first analog sample of each frame as it is.
+    """
+    if samples_per_frame <= 1 or spec.method == "none":
+        return np.asarray(x[::samples_per_frame], dtype=float)
+    passband = min(2.0 * spec.cutoff_hz, 0.4 * point_rate_hz)
+    h = antialias_taps(samples_per_frame, point_rate_hz, passband)
+    return np.asarray(resample_poly(x, 1, samples_per_frame, axis=0, window=h, padtype="line"))
+
+
+def push_direction(f_local: np.ndarray, *, corners: np.ndarray) -> tuple[np.ndarray, float]:
     """Unit direction ``(3,)`` (corners' frame) of the plate's loaded force, and its peak (N).
 
-    The mean direction over the samples whose force is above half its peak; used to find the
-    file's vertical. Peak 0 (and a zero vector) for an unloaded plate.
+    f_local: ``(n, 3)`` N in plate axes (:func:`plate_local_wrench`); corners: ``(4, 3)`` any
+    length unit. The mean direction over the samples whose force is above half its peak; used to
+    find the file's vertical. Peak 0 (and a zero vector) for an unloaded plate.
     """
-    ch = channels_to_si(channels, units, plate_type, cal_matrix)
-    o = origin_sign_rule(origin)
-    f_loc, _ = local_wrench(ch, plate_type=plate_type, origin_m=o)
-    f = f_loc @ plate_axes(corners).T
-    norm = np.linalg.norm(f, axis=1)
+    f = f_local @ plate_axes(corners).T
+    norm = np.sqrt(np.einsum("ij,ij->i", f, f))
     finite = np.isfinite(norm)
     if not finite.any():
         return np.zeros(3), 0.0
@@ -377,10 +470,10 @@ def _dist_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _inside(plate: ForcePlate, xy: np.ndarray, margin: float) -> np.ndarray:
-    """(n,) True where points xy (n, 2) lie inside the plate outline grown by ``margin`` (m)."""
+    """``(...)`` True where points xy ``(..., 2)`` lie inside the plate outline grown by ``margin`` (m)."""
     lo = plate.corners[:, :2].min(axis=0) - margin
     hi = plate.corners[:, :2].max(axis=0) + margin
-    return np.all((xy >= lo) & (xy <= hi), axis=1)
+    return ((xy >= lo) & (xy <= hi)).all(axis=-1)
 
 
 def assign_plates(
@@ -431,19 +524,31 @@ def assign_plates(
     )
 
 
+def _percentile(v: np.ndarray, q: float) -> float:
+    """``np.percentile(v, q)`` (linear interpolation) of a 1-D array by partition; NaN if empty."""
+    n = v.size
+    if n == 0:
+        return float("nan")
+    pos = q / 100.0 * (n - 1)
+    i = int(pos)
+    j = min(i + 1, n - 1)
+    part = np.partition(v, (i, j))
+    return float(part[i] + (pos - i) * (part[j] - part[i]))
+
+
 def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
     """(n, k) True where a landmark is on the ground: within ``LOW_M`` of its own lowest level
     (5th percentile) and moving slower than ``GROUND_SPEED_M_S`` horizontally (a swinging toe
     passes low but fast)."""
     z = pts[:, :, 2]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        ground = np.nanpercentile(z, 5, axis=0)
+    finite = np.isfinite(z)
+    ground = np.array([_percentile(z[finite[:, k], k], 5.0) for k in range(z.shape[1])])
     if pts.shape[0] > 1:
         speed = np.linalg.norm(np.gradient(pts[:, :, :2], axis=0), axis=2) * rate_hz
     else:
         speed = np.zeros(z.shape)
-    return np.isfinite(z) & (z < ground + LOW_M) & (speed < GROUND_SPEED_M_S)
+    with np.errstate(invalid="ignore"):
+        return finite & (z < ground + LOW_M) & (speed < GROUND_SPEED_M_S)
 
 
 def _assign_one(
@@ -458,6 +563,11 @@ def _assign_one(
     owners: list[str] = []
     involved: set[str] = set()
     problems: list[str] = []
+    # per side and frame: a grounded landmark inside the outline; per side, landmark and frame: the
+    # heel or toe grounded but off the outline grown by the margin
+    over = {side: (low[side] & _inside(plate, pts[:, :, :2], 0.0)).any(axis=1) for side, pts in feet.items()}
+    margin = OFF_PLATE_MARGIN_M
+    off = {side: low[side][:, :2] & ~_inside(plate, pts[:, :2, :2], margin) for side, pts in feet.items()}
     for a, b in contacts:
         cop = w.cop[a:b, :2]
         dist: dict[str, np.ndarray] = {}
@@ -466,10 +576,7 @@ def _assign_one(
             seg = pts[a:b, :, :2]
             heel, toe = seg[:, 0], seg[:, 1] if seg.shape[1] > 1 else seg[:, 0]
             dist[side] = _dist_to_segment(cop, heel, toe)
-            inside = np.zeros(b - a, dtype=bool)
-            for k in range(pts.shape[1]):
-                inside |= low[side][a:b, k] & _inside(plate, pts[a:b, k, :2], 0.0)
-            on[side] = int(inside.sum())
+            on[side] = int(over[side][a:b].sum())
         med = {s: float(np.nanmedian(d)) if np.isfinite(d).any() else np.inf for s, d in dist.items()}
         owner = min(med, key=lambda s: med[s])
         if not np.isfinite(med[owner]) or med[owner] > FOOT_COP_MAX_M:
@@ -482,12 +589,8 @@ def _assign_one(
             if other != owner and on[other] >= SHARED_MIN_FRAMES:
                 problems.append(f"touched by both feet (frames {a}-{b - 1})")
                 involved.add(other)
-        pts = feet[owner][a:b, : min(2, feet[owner].shape[1]), :]
-        for k in range(pts.shape[1]):
-            sel = low[owner][a:b, k]
-            if (~_inside(plate, pts[sel, k, :2], OFF_PLATE_MARGIN_M)).any():
-                problems.append(f"{owner} foot partly off the plate (frames {a}-{b - 1})")
-                break
+        if off[owner][a:b].any():
+            problems.append(f"{owner} foot partly off the plate (frames {a}-{b - 1})")
     if len(set(owners)) > 1:
         problems.append("contacts by different feet")
     if problems:

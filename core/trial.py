@@ -7,6 +7,7 @@ Arrays are frame-major. All dataclasses are frozen; arrays inside them must not 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -84,8 +85,10 @@ class ForcePlate:
     index: 1-based as in the file. corners: (4, 3) m lab frame. origin: (3,) m, the sensor
     origin relative to the plate centre in the plate frame, after the ORIGIN sign rule.
     channels: 1-based analog channel numbers from FORCE_PLATFORM:CHANNEL.
-    at_analog: wrench per analog sample (n_samples); at_points: per point frame (n_frames),
-    low-pass filtered before it is brought to the point rate.
+    at_points: wrench per point frame (n_frames), low-pass filtered before it is brought to the
+    point rate. local_force, local_moment: (n_samples, 3) N and N·m about the surface centre, in
+    plate axes, per analog sample, unfiltered (ZERO baseline removed). threshold_n: the vertical
+    force (N) above which the plate counts as loaded.
     """
 
     index: int
@@ -93,8 +96,27 @@ class ForcePlate:
     corners: np.ndarray
     origin: np.ndarray
     channels: tuple[int, ...]
-    at_analog: Wrench
     at_points: Wrench
+    local_force: np.ndarray
+    local_moment: np.ndarray
+    threshold_n: float
+
+    @property
+    def vertical_force_analog(self) -> np.ndarray:
+        """(n_samples,) N, the lab vertical force per analog sample, unfiltered and unthresholded."""
+        from core.forceplates import plate_axes
+
+        return self.local_force @ plate_axes(self.corners)[2]
+
+    @cached_property
+    def at_analog(self) -> Wrench:
+        """Wrench per analog sample (n_samples), unfiltered; computed on first use."""
+        from core.forceplates import lab_wrench, plate_axes
+
+        return lab_wrench(
+            self.local_force, self.local_moment, axes=plate_axes(self.corners),
+            centre_m=self.corners.mean(axis=0), threshold_n=self.threshold_n,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)

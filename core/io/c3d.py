@@ -20,7 +20,13 @@ import numpy as np
 
 from core.errors import C3DError, CoreError, MissingDataError, UnsupportedPlateError
 from core.filtering import FilterSpec
-from core.forceplates import CHANNELS_PER_TYPE, SUPPORTED_TYPES, plate_wrenches, push_direction
+from core.forceplates import (
+    CHANNELS_PER_TYPE,
+    SUPPORTED_TYPES,
+    plate_local_wrench,
+    plates_at_points,
+    push_direction,
+)
 from core.io.c3d_check import check_c3d_bytes, declared_counts
 from core.trial import Analog, Event, EventKind, ForcePlate, Markers, ModelOutput, Side, Subject, Trial
 
@@ -488,21 +494,25 @@ def read_c3d(
 
     # Lab frame: up from the plates' loaded push (force-weighted), else markers or the override.
     length = _LENGTH.get((_strings(params, "POINT", "UNITS") or ["mm"])[0].lower(), 1e-3)
+    local = []  # per plate: force and moment in plate axes (analog rate), independent of the lab frame
+    for p in table:
+        assert analog is not None
+        cols = [ch - 1 for ch in p["channels"]]
+        local.append(
+            plate_local_wrench(
+                analog.values[:, cols], units=[analog.units[j] for j in cols], plate_type=p["type"],
+                origin=p["origin"] * length, cal_matrix=p["cal"], zero_frames=p["zero"],
+                samples_per_frame=analog.samples_per_frame, n_frames=n_frames,
+            )  # fmt: skip
+        )
     if vertical_axis != "auto":
         up = np.zeros(3)
         up["xyz".index(vertical_axis)] = 1.0
     else:
         push = np.zeros(3)
-        for p in table:
-            assert analog is not None
-            d, peak = push_direction(
-                analog.values[:, [ch - 1 for ch in p["channels"]]],
-                units=[analog.units[ch - 1] for ch in p["channels"]],
-                plate_type=p["type"],
-                corners=p["corners"],
-                origin=p["origin"] * length,
-                cal_matrix=p["cal"],
-            )
+        for p, fm in zip(table, local, strict=True):
+            assert analog is not None  # one sample per frame is plenty to tell which way is up
+            d, peak = push_direction(fm[:: analog.samples_per_frame, 0:3], corners=p["corners"])
             if peak > 4 * cop_threshold_n:
                 push += d * peak
         up = _snap(push) if np.linalg.norm(push) > 0 else _vertical_from_markers(mpos, mlabels)
@@ -511,23 +521,23 @@ def read_c3d(
 
     plates: list[ForcePlate] = []
     spec = plate_filter or FilterSpec()
-    for p in table:
-        assert analog is not None
-        cols = [ch - 1 for ch in p["channels"]]
-        corners_lab = (p["corners"] * length) @ R.T
-        at_a, at_p = plate_wrenches(
-            analog.values[:, cols],
-            units=[analog.units[j] for j in cols],
-            plate_type=p["type"], corners_m=corners_lab, origin=p["origin"] * length, cal_matrix=p["cal"],
-            zero_frames=p["zero"], samples_per_frame=analog.samples_per_frame, n_frames=n_frames,
+    corners_lab = [(p["corners"] * length) @ R.T for p in table]
+    at_points = (
+        plates_at_points(
+            local, corners_m=corners_lab, samples_per_frame=analog.samples_per_frame, n_frames=n_frames,
             analog_rate_hz=analog.rate_hz, threshold_n=cop_threshold_n, spec=spec,
         )  # fmt: skip
+        if analog is not None and table
+        else []
+    )
+    for p, c_lab, fm, at_p in zip(table, corners_lab, local, at_points, strict=True):
         origin_used = p["origin"] * length
         if origin_used[2] > 0:
             origin_used = -origin_used
         plates.append(
-            ForcePlate(index=p["index"], plate_type=p["type"], corners=corners_lab, origin=origin_used,
-                       channels=tuple(p["channels"]), at_analog=at_a, at_points=at_p)
+            ForcePlate(index=p["index"], plate_type=p["type"], corners=c_lab, origin=origin_used,
+                       channels=tuple(p["channels"]), at_points=at_p, local_force=fm[:, 0:3],
+                       local_moment=fm[:, 3:6], threshold_n=cop_threshold_n)
         )  # fmt: skip
 
     markers = Markers(labels=tuple(mlabels), positions=mpos @ R.T, rate_hz=rate, first_frame=first_frame)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
-from core.filtering import FilterSpec
+from core.filtering import FilterSpec, lowpass
 from core.forceplates import (
     assign_plates,
     channels_to_si,
@@ -18,6 +18,7 @@ from core.forceplates import (
     origin_sign_rule,
     plate_axes,
     plate_wrenches,
+    to_point_rate,
 )
 from core.io.c3d import read_c3d
 
@@ -196,6 +197,11 @@ def test_origin_sign_rule():
     assert np.allclose(origin_sign_rule(np.array([1.0, 2.0, -30.0])), [1, 2, -30])
 
 
+def _split(fm):
+    """Force and moment columns of ``local_wrench``'s (n, 6)."""
+    return fm[:, 0:3], fm[:, 3:6]
+
+
 def _type2_channels(force_lab, cop_lab, tz, origin):
     """Channels (N, N·m, plate axes) of a plate under a known load: force at cop_lab plus free moment tz."""
     ax = plate_axes(CORNERS)
@@ -217,17 +223,19 @@ def test_static_load_is_recovered_by_types_1_2_3_4():
     centre = CORNERS.mean(axis=0)
     ch2 = _type2_channels(f, cop, tz, o)
     results = {}
-    f_loc, m_loc = local_wrench(ch2, plate_type=2, origin_m=o)
+    f_loc, m_loc = _split(local_wrench(ch2, plate_type=2, origin_m=o))
     results[2] = lab_wrench(f_loc, m_loc, axes=ax, centre_m=centre, threshold_n=20)
     cal = np.diag([2.0, 2.0, 4.0, 100.0, 100.0, 50.0])
     ch4 = ch2 @ np.linalg.inv(cal).T
-    f_loc, m_loc = local_wrench(channels_to_si(ch4, ["N"] * 3 + ["Nm"] * 3, 4, cal), plate_type=4, origin_m=o)
+    ch4_si = channels_to_si(ch4, ["N"] * 3 + ["Nm"] * 3, 4, cal)
+    f_loc, m_loc = _split(local_wrench(ch4_si, plate_type=4, origin_m=o))
     results[4] = lab_wrench(f_loc, m_loc, axes=ax, centre_m=centre, threshold_n=20)
     # type 1: Fx, Fy, Fz, COPx, COPy (plate axes, from the centre), Tz
     f_loc = f @ ax
     p_loc = (cop - centre) @ ax
     ch1 = np.hstack([f_loc, p_loc[:, :2], [[(np.array([0, 0, tz]) @ ax)[2]]]])
-    f1, m1 = local_wrench(channels_to_si(ch1, ["N"] * 3 + ["m"] * 2 + ["Nm"], 1), plate_type=1, origin_m=o)
+    ch1_si = channels_to_si(ch1, ["N"] * 3 + ["m"] * 2 + ["Nm"], 1)
+    f1, m1 = _split(local_wrench(ch1_si, plate_type=1, origin_m=o))
     results[1] = lab_wrench(f1, m1, axes=ax, centre_m=centre, threshold_n=20)
     # type 3: four vertical sensors at (+-a, +-b) and two shear pairs, sensor plane az0 below
     a, b, az0 = 0.2, 0.15, -0.04
@@ -241,7 +249,7 @@ def test_static_load_is_recovered_by_types_1_2_3_4():
     fx12 = (f_loc[0, 0] - m_s[0, 2] / b) / 2
     fx34 = f_loc[0, 0] - fx12
     ch3 = np.array([[fx12, fx34, f_loc[0, 1] / 2, f_loc[0, 1] / 2, *fzs]])
-    f3, m3 = local_wrench(ch3, plate_type=3, origin_m=np.array([a, b, az0]))
+    f3, m3 = _split(local_wrench(ch3, plate_type=3, origin_m=np.array([a, b, az0])))
     results[3] = lab_wrench(f3, m3, axes=ax, centre_m=centre, threshold_n=20)
     for t, w in results.items():
         assert np.allclose(w.force, f, atol=1e-9), t
@@ -253,7 +261,7 @@ def test_below_threshold_is_zero_and_nan():
     f = np.array([[1.0, 1.0, 15.0], [0.0, 0.0, 25.0]])
     cop = np.array([[0.2, 0.2, 0.0], [0.2, 0.2, 0.0]])
     ch = _type2_channels(f, cop, 0.0, np.array([0, 0, -0.04]))
-    fl, ml = local_wrench(ch, plate_type=2, origin_m=np.array([0, 0, -0.04]))
+    fl, ml = _split(local_wrench(ch, plate_type=2, origin_m=np.array([0, 0, -0.04])))
     w = lab_wrench(fl, ml, axes=plate_axes(CORNERS), centre_m=CORNERS.mean(axis=0), threshold_n=20.0)
     assert w.loaded.tolist() == [False, True]
     assert np.all(w.force[0] == 0) and np.isnan(w.cop[0]).all()
@@ -409,13 +417,56 @@ def test_foot_on_an_overridden_unusable_plate_is_invalid(trials):
     assert not loads["left"].on_plate[w.loaded & ~t.plates[1].at_points.loaded].any()
 
 
-def test_windowed_filtering_equals_filtering_the_whole_record(trials, monkeypatch):
-    """The plate channels are filtered around contacts only; the point-rate wrench is unchanged."""
-    import core.forceplates as fp
+ANALOG_RATE_FILES = ["type-2a.c3d", "GaitMotion.c3d", "BTS.c3d", "PlugInC3D.c3d", "Qualisys.c3d"]
 
-    monkeypatch.setattr(fp, "FILTER_PAD_S", 1e6)  # one window: the whole record
-    for name in ("type-2a.c3d", "GaitMotion.c3d", "BTS.c3d"):
-        whole = read_c3d(DATA / name)
-        for a, b in zip(trials[name].plates, whole.plates, strict=True):
-            assert np.array_equal(a.at_points.loaded, b.at_points.loaded)
-            assert np.abs(a.at_points.force - b.at_points.force).max() < 0.01
+
+@pytest.mark.parametrize("name", ANALOG_RATE_FILES)
+def test_point_rate_wrench_equals_filtering_at_the_analog_rate(trials, name):
+    """Anti-alias FIR + the spline at the point rate gives, where loaded, what the spline at the
+    analog rate sampled at each frame's first sample gives (the costlier textbook route)."""
+    t = trials[name]
+    a = t.analog
+    idx = np.arange(t.n_frames) * a.samples_per_frame
+    for p in t.plates:
+        ch = channels_to_si(a.values[:, [c - 1 for c in p.channels]], [a.units[c - 1] for c in p.channels],
+                            p.plate_type)  # fmt: skip
+        x = local_wrench(ch, plate_type=p.plate_type, origin_m=p.origin)
+        reference = lowpass(x, a.rate_hz, FilterSpec())[idx]
+        ours = to_point_rate(x, a.samples_per_frame, t.rate_hz, FilterSpec())
+        on = p.at_points.loaded
+        assert ours.shape == reference.shape
+        assert np.abs(ours[on, :3] - reference[on, :3]).max(initial=0.0) < 0.5  # N, peaks 500-800 N
+        assert np.abs(ours[on, 3:] - reference[on, 3:]).max(initial=0.0) < 0.05  # N·m
+
+
+@pytest.mark.parametrize("method", ["spline", "butterworth"])
+def test_plate_signal_does_not_alias_into_the_point_rate(method):
+    """A 97 Hz vibration at 1000 Hz sampled at 100 Hz would fold onto 3 Hz at full amplitude;
+    the anti-alias stage leaves less than 1e-3 of it, and a 2 Hz load passes unchanged."""
+    rate_a, spf = 1000.0, 10
+    t = np.arange(4000) / rate_a
+    slow = 700.0 + 100.0 * np.sin(2 * np.pi * 2.0 * t)
+    x = np.column_stack([slow + 50.0 * np.sin(2 * np.pi * 97.0 * t), slow])
+    out = to_point_rate(x, spf, rate_a / spf, FilterSpec(method=method))
+    assert out.shape == (400, 2)
+    inner = slice(50, 350)  # away from the record's ends
+    assert np.abs(out[inner, 0] - out[inner, 1]).max() < 0.05  # N: < 1e-3 of the 50 N vibration
+    naive = x[::spf, 0] - x[::spf, 1]
+    assert np.abs(naive[inner]).max() > 40.0  # plain sampling would keep it (the test can fail)
+
+
+def test_no_plate_filter_takes_each_frame_s_first_sample():
+    """``method="none"``: what Plug-in Gait reports, the raw first analog sample of each frame."""
+    x = np.random.default_rng(0).normal(size=(400, 6))
+    np.testing.assert_array_equal(to_point_rate(x, 10, 100.0, FilterSpec(method="none")), x[::10])
+
+
+def test_low_percentile_of_a_landmark_equals_numpy():
+    """The foot's ground level (5th percentile by partition) is numpy's linear percentile."""
+    from core.forceplates import _percentile
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 20, 1001):
+        v = rng.normal(size=n)
+        assert _percentile(v, 5.0) == pytest.approx(np.percentile(v, 5.0), abs=1e-12)
+    assert np.isnan(_percentile(np.array([]), 5.0))
