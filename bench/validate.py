@@ -209,10 +209,14 @@ def derivative_table() -> list[str]:
 
 
 def _fd(x: np.ndarray, rate: float, method: str) -> tuple[np.ndarray, np.ndarray]:
+    """method: "central", "spline" (interpolating) or "spline:<Hz>" (quintic smoothing spline)."""
     if method == "central":
         return central_differences(x, rate)
-    _, v, a = smooth_derivatives(x, rate, FilterSpec(method="none"))
-    return v, a
+    cut = method.partition(":")[2]
+    spec = FilterSpec(method="spline", cutoff_hz=float(cut)) if cut else FilterSpec(method="none")
+    sh = x.shape
+    _, v, a = smooth_derivatives(x.reshape(sh[0], -1), rate, spec)
+    return v.reshape(sh), a.reshape(sh)
 
 
 def _omega(rot: np.ndarray, rate: float, method: str) -> tuple[np.ndarray, np.ndarray]:
@@ -223,10 +227,12 @@ def _omega(rot: np.ndarray, rate: float, method: str) -> tuple[np.ndarray, np.nd
     return omega, _fd(omega, rate, method)[0]
 
 
-def hip_parts(trial: Trial, result: Result, side: str, method: str) -> dict[str, np.ndarray]:
+def hip_parts(trial: Trial, result: Result, side: str, method: str,
+              com_method: dict[str, str] | None = None) -> dict[str, np.ndarray]:
     """Independent bottom-up Newton-Euler in the lab from the measured poses: the internal hip
     moment (N·m/kg, about the hip centre, thigh frame, sagittal = +My) split into the ground
-    reaction term and each segment's gravity, linear-inertia (m r × a) and rotational terms."""
+    reaction term and each segment's gravity, linear-inertia (m r × a) and rotational terms.
+    com_method: segment -> derivative method of its COM acceleration only (default ``method``)."""
     poses = segment_poses(trial, source="file")
     loads = foot_wrenches(trial, assign_plates(trial))[side]  # type: ignore[index]
     st = result.state
@@ -240,7 +246,7 @@ def hip_parts(trial: Trial, result: Result, side: str, method: str) -> dict[str,
     for seg in ("foot", "shank", "thigh"):
         pose, si = poses.poses[f"{side}_{seg}"], inert[f"{side}_{seg}"]
         com = pose.origin + np.einsum("nij,j->ni", pose.rotation, si.com_m)
-        acc = _fd(com, trial.rate_hz, method)[1]
+        acc = _fd(com, trial.rate_hz, (com_method or {}).get(seg, method))[1]
         w, dw = _omega(pose.rotation, trial.rate_hz, method)
         i_lab = np.einsum("nij,jk,nlk->nil", pose.rotation, si.inertia_kgm2, pose.rotation)
         iw = np.einsum("nij,nj->ni", i_lab, w)
@@ -341,6 +347,172 @@ def inertia_table() -> list[str]:
                 cells.append(" ; ".join(parts))
         lines.append(f"| {label} | " + " | ".join(cells) + " | |")
     return lines
+
+
+# ----------------------------------------------------------------- PlugInC3D.c3d, left vs right
+
+
+def _longest_run(ok: np.ndarray) -> np.ndarray:
+    """Indices of the longest run of True in ``ok`` (n,)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, ok.astype(np.int8), 0]))
+    starts, ends = edges[::2], edges[1::2]
+    k = int(np.argmax(ends - starts))
+    return np.arange(starts[k], ends[k])
+
+
+def plugin_band_table() -> list[str]:
+    """Ours (central differences) vs PiG on PlugInC3D: the difference below and above 6 Hz
+    (4th-order Butterworth, zero lag) and the transfer function PiG/ours by band."""
+    from scipy.signal import butter, filtfilt
+
+    _, res = _run("PlugInC3D.c3d", 66.6, "file")
+    b, a = butter(4, 6.0 / (res.state.rate_hz / 2))
+    bands = ((0, 6), (6, 12), (12, 18), (18, 24))
+    lines = ["| side | joint | stance RMSE all | < 6 Hz: r / RMSE | > 6 Hz RMSE | > 6 Hz RMS ours / PiG | "
+             + " | ".join(f"PiG/ours {lo}-{hi} Hz (coh.)" for lo, hi in bands) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(bands)]
+    for side in ("left", "right"):
+        st = stance_mask(res, side)
+        for joint in ("hip", "knee"):
+            ours = res.sides[side].moments_nm_per_kg[joint][:, 0]
+            ref = _pig(res, side, joint)[:, 0]
+            idx = _longest_run(np.isfinite(ours) & np.isfinite(ref))
+            o, p, s = ours[idx], ref[idx], st[idx]
+            ol, pl = filtfilt(b, a, o), filtfilt(b, a, p)
+            hf = (o - ol) - (p - pl)
+
+            def rms(v: np.ndarray, s: np.ndarray = s) -> float:
+                return float(np.sqrt(np.mean(v[s] ** 2)))
+
+            w = np.hanning(idx.size)
+            fo, fp = np.fft.rfft((o - o.mean()) * w), np.fft.rfft((p - p.mean()) * w)
+            f = np.fft.rfftfreq(idx.size, 1.0 / res.state.rate_hz)
+            cells = []
+            for lo, hi in bands:
+                sel = (f >= lo) & (f < hi)
+                cross = np.sum(fp[sel] * np.conj(fo[sel]))
+                po, pp = np.sum(abs(fo[sel]) ** 2), np.sum(abs(fp[sel]) ** 2)
+                cells.append(f"{(cross / po).real:.2f} ({abs(cross) ** 2 / (po * pp):.2f})")
+            lines.append(f"| {side} | {joint} | {rms(o - p):.3f} | {np.corrcoef(ol[s], pl[s])[0, 1]:.3f} / "
+                         f"{rms(ol - pl):.3f} | {rms(hf):.3f} | {rms(o - ol):.3f} / {rms(p - pl):.3f} | "
+                         + " | ".join(cells) + " |")
+    return lines
+
+
+PLUGIN_CUTOFFS = (14.0, 16.0, 18.0, 20.0, 22.0)
+
+
+def plugin_cutoff_table() -> list[str]:
+    """PlugInC3D sagittal stance r / RMSE with central differences and with quintic smoothing
+    splines of several cut-offs (positions and their analytic derivatives), both legs."""
+    none = FilterSpec(method="none")
+    trial = read_c3d(DATA / "PlugInC3D.c3d", plate_filter=none)
+    lines = ["| derivatives | left hip | left knee | left ankle | right hip | right knee | right ankle |",
+             "|---|---|---|---|---|---|---|"]
+    for cut in (None, *PLUGIN_CUTOFFS):
+        filt = none if cut is None else FilterSpec(method="spline", cutoff_hz=cut)
+        opts = AnalysisOptions(frames="file", filter=filt)
+        res = analyze(trial, subject=Subject(mass_kg=66.6), options=opts)
+        cells = []
+        for side in ("left", "right"):
+            st = stance_mask(res, side)
+            for joint in JOINTS:
+                ours = res.sides[side].moments_nm_per_kg[joint][:, 0]
+                cells.append(_rr(ours, _pig(res, side, joint)[:, 0], st))
+        label = "central differences (default)" if cut is None else f"quintic spline {cut:.0f} Hz"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def plugin_segment_lines() -> list[str]:
+    """Bottom-up hip on PlugInC3D with only some segments' COM accelerations from a 20 Hz spline."""
+    trial, res = _run("PlugInC3D.c3d", 66.6, "file")
+    cases = (("all central differences", None),
+             ("foot and shank COM: 20 Hz spline; thigh central", {"foot": "spline:20", "shank": "spline:20"}),
+             ("thigh COM: 20 Hz spline; foot, shank central", {"thigh": "spline:20"}))
+    lines = ["| COM accelerations | left hip stance | left hip swing | right hip stance | right hip swing |",
+             "|---|---|---|---|---|"]
+    for label, methods in cases:
+        cells = []
+        for side in ("left", "right"):
+            st = stance_mask(res, side)
+            tot = hip_parts(trial, res, side, "central", methods)["total"]
+            ref = _pig(res, side, "hip")[:, 0]
+            cells += [_rr(tot, ref, st), _rr(tot, ref, ~st)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def plugin_checks_line() -> str:
+    """What the PlugInC3D left difference is not: the inputs (PiG's stored angles against the
+    angles of the stored frames) and the left leg's segment parameters (a grid of scales)."""
+    trial, _ = _run("PlugInC3D.c3d", 66.6, "file")
+    poses = segment_poses(trial, source="file").poses
+    worst = {}
+    for side, s in (("left", "L"), ("right", "R")):
+        for joint, (prox, dist) in {"Hip": ("pelvis", "thigh"), "Knee": ("thigh", "shank")}.items():
+            rp = poses["pelvis" if prox == "pelvis" else f"{side}_{prox}"].rotation
+            rel = np.einsum("nji,njk->nik", rp, poses[f"{side}_{dist}"].rotation)
+            flex = np.degrees(np.arctan2(rel[:, 0, 2], rel[:, 2, 2]))
+            pig = trial.model_outputs[s + joint + "Angles"].values[:, 0]
+            ok = np.isfinite(flex) & np.isfinite(pig)
+            sign = np.sign(np.corrcoef(flex[ok], pig[ok])[0, 1])
+            d = sign * flex[ok] - pig[ok]
+            worst[side] = max(worst.get(side, 0.0), float(np.sqrt(np.mean((d - d.mean()) ** 2))))
+    best = (np.inf, np.inf, 1.0, 1.0)
+    for ls in (0.8, 1.0, 1.2, 1.4):
+        for ms in (0.8, 1.0, 1.5, 2.0):
+            segs = {f"left_{g}": {"length_scale": ls, "mass_scale": ms} for g in ("thigh", "shank", "foot")}
+            _, res = _run("PlugInC3D.c3d", 66.6, "file", params={"segments": segs})
+            st = stance_mask(res, "left")
+            e = [agreement(res.sides["left"].moments_nm_per_kg[j][:, 0], _pig(res, "left", j)[:, 0], st)[1]
+                 for j in ("hip", "knee")]
+            best = min(best, (e[0], e[1], ls, ms))
+    return (f"Not the inputs: PiG's stored hip and knee flexion equal the flexion of the stored segment "
+            f"frames within {worst['left']:.3f}° RMS on the left and {worst['right']:.3f}° on the right "
+            f"(the points' 0.1 mm storage step), so PiG's kinematics used these very frames. Not the segment "
+            f"parameters: over left-leg length scales 0.8-1.4 × mass scales 0.8-2 the best left hip stance "
+            f"RMSE is {best[0]:.3f} N·m/kg (knee {best[1]:.3f}; length ×{best[2]:g}, mass ×{best[3]:g}).")
+
+
+def plugin_figure(path: Path) -> str | None:
+    """PNG: PlugInC3D left hip and knee, PiG vs ours (central differences, 20 Hz spline)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - optional
+        return None
+    none = FilterSpec(method="none")
+    trial = read_c3d(DATA / "PlugInC3D.c3d", plate_filter=none)
+    subject = Subject(mass_kg=66.6)
+    now = analyze(trial, subject=subject, options=AnalysisOptions(frames="file", filter=none))
+    wide = analyze(trial, subject=subject,
+                   options=AnalysisOptions(frames="file", filter=FilterSpec(method="spline", cutoff_hz=20.0)))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    t = now.state.time_s
+    st = stance_mask(now, "left")
+    for ax, joint in zip(axes, ("hip", "knee"), strict=True):
+        ref = _pig(now, "left", joint)[:, 0]
+        lo, hi = np.nanmin(ref) - 0.1, np.nanmax(ref) + 0.1
+        ax.fill_between(t, lo, hi, where=st, color="0.92", label="left stance (plate)")
+        ax.plot(t, ref, "k", lw=2, label="Plug-in Gait (stored)")
+        ax.plot(t, now.sides["left"].moments_nm_per_kg[joint][:, 0], "C0", lw=1.2,
+                label="ours, central differences (default)")
+        ax.plot(t, wide.sides["left"].moments_nm_per_kg[joint][:, 0], "C3", lw=1, ls="--",
+                label="ours, quintic spline 20 Hz")
+        ax.set_xlim(1.25, 3.05)
+        ax.set_ylim(lo, hi)
+        ax.set_title(f"PlugInC3D left {joint}, sagittal (extensor +), file frames")
+        ax.set_xlabel("time (s)")
+    axes[0].set_ylabel("N·m/kg")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
 
 
 def sign_table() -> list[str]:
@@ -470,8 +642,8 @@ def main() -> int:
               "- PlugInC3D.c3d (Workstation 4.4) stores no anthropometrics; its marker frames are refused "
               "(no knee/ankle widths and no medial markers: no published regression exists), and its "
               "file frames' ankle angles differ from PiG's (docs/kinematics.md). Its right leg meets the "
-              "target; its left hip and knee do not (section 2.1: zero-mean, noise-like difference, cause "
-              "open).",
+              "target; its left hip and knee do not with central differences: PiG differentiated that "
+              "leg with a wider band than its right leg (section 2.2).",
               "- Smoothing again at 6 Hz lowers agreement with PiG, as MANIFEST predicts: PiG itself "
               "applies no filter before its dynamics.", ""]
     lines += ["", "## 2.1 Why the hip differed, and what PiG does (issue 5)", "",
@@ -511,16 +683,43 @@ def main() -> int:
               "lowers the swing RMSE (MANIFEST's remark), but no published PiG parameter says so: not "
               "adopted. The Winter/Dempster table (PiG's) stays the default.", ""]
     lines += inertia_table()
-    lines += ["", "**Still open: PlugInC3D.c3d left hip and knee** (stance r ~0.93 / 0.90, RMSE ~0.28 / 0.11 "
-              "with central differences). Excluded: a bias (mean difference < 0.01 N·m/kg), marker gaps (no "
-              "stance frame within 5 frames of a missing segment point), the plate sample (first sample, "
-              "as above), the formulation (chain = bottom-up). The right leg of the same file agrees.",
+    lines += ["", "**PlugInC3D.c3d left hip and knee**: explained in section 2.2.",
               "", "### Signs of PiG's frontal and transverse components", "",
               "RMSE (N·m/kg, all valid frames) of PiG's stored component against ours with either sign. "
               "Sagittal and frontal: PiG = ours; transverse: PiG = −ours (strongly negative r with "
               "matching shapes), on both sides and both files. The mapping is `reference.plane_sign = "
               "[1, 1, -1]` in the result JSON; tests/core/test_analysis.py checks it.", ""]
     lines += sign_table()
+    lines += ["", "## 2.2 PlugInC3D.c3d: why the left hip and knee differ", "",
+              "**Cause: Plug-in Gait's own processing of this Workstation 4.4 file differentiated the left "
+              "leg with a wider band than the right leg.** With the file's frames, no extra smoothing and "
+              "central differences, our left hip and knee (stance r 0.93 / 0.90) differ from PiG's only "
+              "above 6 Hz: below 6 Hz they agree to < 0.01 N·m/kg. Above 6 Hz PiG's left moments carry the "
+              "same noise as ours (coherence 0.95-0.98), amplified about 2× at 12-18 Hz and 2.6-2.8× at "
+              "18-24 Hz; PiG's right moments carry it slightly attenuated (0.5-0.9×). Table: stance "
+              "figures in N·m/kg; transfer PiG/ours = Re(cross-spectrum)/power of ours per band, over the "
+              "longest valid run (Hann window), coherence in brackets.", ""]
+    lines += plugin_band_table()
+    lines += ["", "No single derivative setting fits both legs: a quintic smoothing spline of about 20 Hz "
+              "(positions and analytic derivatives) brings the left hip and knee to the target and pushes "
+              "the right hip off it; central differences (as on PiGKad_Motion, which meets the target with "
+              "them on both legs) do the reverse. Sagittal stance r / RMSE (N·m/kg), file frames, "
+              "66.6 kg:", ""]
+    lines += plugin_cutoff_table()
+    lines += ["", "It is the linear accelerations of the left foot and shank centres of mass. In the "
+              "independent bottom-up decomposition of section 2.1, taking only those two from a 20 Hz "
+              "spline (thigh and every rotational term by central differences) reproduces PiG's left hip; "
+              "the same change spoils the right hip:", ""]
+    lines += plugin_segment_lines()
+    lines += ["", plugin_checks_line() + " Also excluded earlier: a bias, marker gaps, the plate sample, "
+              "the formulation (chain = bottom-up). Why PiG smoothed the two legs differently (a smoothing "
+              "chosen per trajectory or per frame range: the left shank and foot points exist only in "
+              "frames 41-187, the left thigh and all right-leg points from frame 17) cannot be read from "
+              "the file. Not a gaitid defect: our default (central differences, PiG's Nexus method) stays; "
+              "tests/core/test_pig_plugin_left.py pins both halves of the explanation."]
+    fig2 = plugin_figure(ROOT / "docs" / "img" / "validation_plugin_left.png")
+    if fig2:
+        lines += ["", f"![PlugInC3D left hip and knee: PiG vs ours](img/{fig2})"]
     lines += ["", "## 3. The paper's findings on PiGKad_Motion.c3d", "",
               "Default processing (6 Hz spline). Automated checks: tests/core/test_findings.py. "
               "Measured deviations from the paper: with point masses hip and knee sagittal moments "
