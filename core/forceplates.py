@@ -96,8 +96,9 @@ def channels_to_si(
 
     Type 4: the 6×6 CAL_MATRIX is applied first (wrench = CAL @ channels, as ezc3d and BTK do),
     to the channels as scaled in the file; its output carries the channels' units (N, N·mm).
+    Returns a new array (``values`` is not modified).
     """
-    v = np.asarray(values, dtype=float)
+    v = np.array(values, dtype=float)
     if plate_type == 4:
         if cal_matrix is None or not np.any(cal_matrix):
             raise UnsupportedPlateError("type-4 force plate without a (non-zero) FORCE_PLATFORM:CAL_MATRIX")
@@ -110,7 +111,8 @@ def channels_to_si(
     else:
         kinds = ["force"] * 8
     scale = np.array([channel_scale(u, kind=k) for u, k in zip(units, kinds, strict=True)])
-    return v * scale
+    v *= scale
+    return v
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -119,13 +121,18 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def local_wrench(ch: np.ndarray, *, plate_type: int, origin_m: np.ndarray) -> np.ndarray:
+def local_wrench(
+    ch: np.ndarray, *, plate_type: int, origin_m: np.ndarray, overwrite: bool = False
+) -> np.ndarray:
     """``(n, 6)``: force N (columns 0-2) and moment about the surface centre N·m (3-5), plate axes.
 
-    ch: ``(n, k)`` channels in SI, calibrated (see :func:`channels_to_si`); not modified.
-    origin_m: ``(3,)`` m after the sign rule.
+    ch: ``(n, k)`` channels in SI, calibrated (see :func:`channels_to_si`); not modified unless
+    ``overwrite`` (then types 2 and 4 reuse its memory). origin_m: ``(3,)`` m after the sign rule.
     """
     o = np.asarray(origin_m, dtype=float)
+    if overwrite and plate_type in (2, 4) and ch.shape[1] == 6 and ch.dtype == np.float64:
+        ch[:, 3:6] += ch[:, 0:3] @ _skew(o)
+        return ch
     out = np.empty((len(ch), 6))
     if plate_type == 1:
         out[:, 0:3] = ch[:, 0:3]
@@ -202,12 +209,11 @@ def plate_local_wrench(
         first, last = zero_frames
         last = min(last, n_frames)
         if 1 <= first <= last:
-            window = ch[(first - 1) * samples_per_frame : last * samples_per_frame]
+            baseline = ch[(first - 1) * samples_per_frame : last * samples_per_frame].mean(axis=0)
             if plate_type == 1:
-                window = window.copy()
-                window[:, 3:5] = 0.0  # COP channels are positions, not offsets
-            ch = ch - window.mean(axis=0)
-    return local_wrench(ch, plate_type=plate_type, origin_m=origin_sign_rule(origin))
+                baseline[3:5] = 0.0  # COP channels are positions, not offsets
+            ch -= baseline
+    return local_wrench(ch, plate_type=plate_type, origin_m=origin_sign_rule(origin), overwrite=True)
 
 
 def plate_wrenches(

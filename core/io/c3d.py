@@ -27,7 +27,7 @@ from core.forceplates import (
     plates_at_points,
     push_direction,
 )
-from core.io.c3d_check import check_c3d_bytes, declared_counts
+from core.io.c3d_check import check_c3d_bytes, declared_counts, header_and_parameters
 from core.trial import Analog, Event, EventKind, ForcePlate, Markers, ModelOutput, Side, Subject, Trial
 
 __all__ = ["check_c3d_bytes", "read_c3d", "read_c3d_isolated", "lab_rotation"]
@@ -64,15 +64,17 @@ def _load(source: str | Path | bytes) -> Any:
             os.unlink(name)
     path = Path(source)
     try:
-        data = path.read_bytes()
+        with path.open("rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            head = header_and_parameters(fh)
     except OSError as exc:
         raise C3DError(f"cannot read C3D file {path.name!r}: {exc.strerror or exc}") from exc
-    _precheck(data)
+    _precheck(head, size)
     return _ezc3d_read(ezc3d, str(path))
 
 
-def _precheck(data: bytes) -> None:
-    if declared_counts(data).frames == 0:
+def _precheck(data: bytes, size: int | None = None) -> None:
+    if declared_counts(data, size=size).frames == 0:
         raise MissingDataError("the C3D file has zero frames")
 
 
@@ -498,9 +500,11 @@ def read_c3d(
     for p in table:
         assert analog is not None
         cols = [ch - 1 for ch in p["channels"]]
+        contiguous = cols == list(range(cols[0], cols[0] + len(cols)))  # then a view, copied once below
+        channels = analog.values[:, cols[0] : cols[0] + len(cols)] if contiguous else analog.values[:, cols]
         local.append(
             plate_local_wrench(
-                analog.values[:, cols], units=[analog.units[j] for j in cols], plate_type=p["type"],
+                channels, units=[analog.units[j] for j in cols], plate_type=p["type"],
                 origin=p["origin"] * length, cal_matrix=p["cal"], zero_frames=p["zero"],
                 samples_per_frame=analog.samples_per_frame, n_frames=n_frames,
             )  # fmt: skip

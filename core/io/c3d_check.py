@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
+from typing import BinaryIO
 
 from core.errors import C3DError
 
@@ -154,15 +155,34 @@ class Declared:
     analog_values_per_frame: int
 
 
-def declared_counts(data: bytes) -> Declared:
-    """Check the header and parameter counts against ``len(data)`` and return them.
+def header_and_parameters(fh: BinaryIO) -> bytes:
+    """The bytes of an open C3D file up to the end of its parameter section (header included).
+
+    What :func:`declared_counts` reads (with ``size`` = the file's size): the data section stays
+    on disk. Reads less if the file is shorter or the counts point beyond it.
+    """
+    data = fh.read(BLOCK)
+    if len(data) < 2:
+        return data
+    pstart = max(data[0] - 1, 0) * BLOCK
+    data += fh.read(max(0, pstart + 4 - len(data)))
+    if len(data) >= pstart + 4:
+        data += fh.read(max(0, pstart + data[pstart + 2] * BLOCK - len(data)))
+    return data
+
+
+def declared_counts(data: bytes, *, size: int | None = None) -> Declared:
+    """Check the header and parameter counts against the file's size and return them.
+
+    data: the file's bytes, or at least its header and parameter section
+    (:func:`header_and_parameters`); size: the file's size in bytes (default ``len(data)``).
 
     Checks: the C3D key byte, the parameter block pointer and block count, the processor type,
     every parameter record and its declared data size, and that points x frames and analog
     samples (from the header and from POINT/ANALOG parameters, whichever is larger) fit between
     the data start block and the end of the bytes.
     """
-    n = len(data)
+    n = len(data) if size is None else size
     if n < 2 * BLOCK:
         raise C3DError(f"not a C3D file: {n} bytes is shorter than a header and a parameter block")
     param_block = data[0]

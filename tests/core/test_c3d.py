@@ -9,6 +9,7 @@ import pytest
 
 from core.errors import C3DError, CoreError, MissingDataError, ParameterError
 from core.io.c3d import check_c3d_bytes, read_c3d
+from core.io.c3d_check import declared_counts
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "c3d"
 FILES = sorted(p.name for p in DATA.glob("*.c3d"))
@@ -262,6 +263,28 @@ def test_truncated_copies_raise_c3derror(keep):
         check_c3d_bytes(cut)
     with pytest.raises(C3DError):
         read_c3d(cut)
+
+
+@pytest.mark.parametrize("keep", [0.0005, 0.01, 0.3, 0.9, 0.999])
+def test_truncated_files_on_disk_raise_c3derror(tmp_path, keep):
+    """A path is checked from its header and parameters plus the file's size (the data stay on disk)."""
+    data = (DATA / "Qualisys.c3d").read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(data[: int(len(data) * keep)])
+    with pytest.raises(C3DError):
+        read_c3d(cut)
+
+
+def test_header_and_parameters_stop_before_the_data():
+    from core.io.c3d_check import header_and_parameters
+
+    for name in FILES:
+        data = (DATA / name).read_bytes()
+        with (DATA / name).open("rb") as fh:
+            head = header_and_parameters(fh)
+        assert data.startswith(head)
+        assert len(head) == (data[0] - 1 + data[(data[0] - 1) * 512 + 2]) * 512
+        assert declared_counts(head, size=len(data)) == declared_counts(data)
 
 
 def test_all_shared_files_pass_the_structural_check():
