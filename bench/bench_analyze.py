@@ -1,13 +1,23 @@
 """Benchmark: `analyze` per shared file beside the bare ezc3d read of the same file, and a what-if
-variant, in one run. Prints a table (medians of --repeat runs). Run: .venv/bin/python bench/bench_analyze.py
+variant, in one run. Prints a table (medians of --repeat runs, interleaved: every repeat times the
+bare read, read_c3d, analyze of the trial read before, read + analyze, plate assignment + events).
+Every analysis is cold: the spline caches are cleared first, so no run reuses a previous one's
+factorisation. Run: .venv/bin/python bench/bench_analyze.py [--repeat N]
+
+Columns: bare = ezc3d.c3d(path); read = core.io.read_c3d; analyze = analyze(trial) on a trial read
+before; read + analyze = both, as the worker runs them; plates + events = assign_plates and
+detect_events (inside analyze; the lead's part), so analyze minus that column is what follows the
+read in core.analysis; ratios are to the bare read of the same repeat's medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,7 +27,9 @@ import ezc3d  # noqa: E402
 
 from core.analysis import analyze, run_variant  # noqa: E402
 from core.errors import CoreError  # noqa: E402
+from core.events import detect_events  # noqa: E402
 from core.filtering import clear_caches  # noqa: E402
+from core.forceplates import assign_plates  # noqa: E402
 from core.io.c3d import read_c3d  # noqa: E402
 from core.trial import Subject  # noqa: E402
 from core.whatif import preset  # noqa: E402
@@ -28,36 +40,45 @@ MASS = {"PlugInC3D.c3d": 66.6, "type-2a.c3d": 70.0, "type-4a.c3d": 70.0, "Qualis
         "BTS.c3d": 70.0}
 
 
-def median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def _timed(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
-    print("| file | bare ezc3d read ms | read + analyze ms | ratio | variant (4 kg shank) ms |")
-    print("|---|---|---|---|---|")
+    print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
+    print(f"medians of {args.repeat} interleaved runs, cold (clear_caches() before every analysis)")
+    print("| file | bare ezc3d read ms | read_c3d ms | analyze ms | read + analyze ms | ratio | "
+          "plates + events ms | analyze / bare | variant (4 kg shank) ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for path in sorted(DATA.glob("*.c3d")):
-        bare = median_time(lambda p=path: ezc3d.c3d(str(p)), args.repeat)
         subject = Subject(mass_kg=MASS[path.name]) if path.name in MASS else None
+        trial = read_c3d(path)
         try:
-            result = analyze(read_c3d(path), subject=subject)
+            result = analyze(trial, subject=subject)
         except CoreError as exc:
-            print(f"| {path.name} | {bare * 1e3:.1f} | refused: {exc.code} | | |")
+            bare = statistics.median(_timed(lambda p=path: ezc3d.c3d(str(p))) for _ in range(args.repeat))
+            print(f"| {path.name} | {bare * 1e3:.1f} | refused: {exc.code} | | | | | | |")
             continue
-        # cold: no spline factorisation cached from the previous run of the same file
-        full = median_time(lambda p=path, s=subject: (clear_caches(), analyze(read_c3d(p), subject=s)),
-                           args.repeat)
         params = preset("added_4kg_left_shank")
-        variant = median_time(lambda r=result, pr=params: run_variant(r, pr), args.repeat)
-        print(f"| {path.name} | {bare * 1e3:.1f} | {full * 1e3:.1f} | {full / bare:.2f} | "
-              f"{variant * 1e3:.1f} |")
+        cols: dict[str, list[float]] = {k: [] for k in ("bare", "read", "an", "full", "pe", "var")}
+        for _ in range(args.repeat):
+            cols["bare"].append(_timed(lambda p=path: ezc3d.c3d(str(p))))
+            cols["read"].append(_timed(lambda p=path: read_c3d(p)))
+            clear_caches()
+            cols["an"].append(_timed(lambda t=trial, s=subject: analyze(t, subject=s)))
+            clear_caches()
+            cols["full"].append(_timed(lambda p=path, s=subject: analyze(read_c3d(p), subject=s)))
+            cols["pe"].append(_timed(lambda t=trial: detect_events(t, assign_plates(t))))
+            cols["var"].append(_timed(lambda r=result, pr=params: run_variant(r, pr)))
+        m = {k: statistics.median(v) * 1e3 for k, v in cols.items()}
+        print(f"| {path.name} | {m['bare']:.1f} | {m['read']:.1f} | {m['an']:.1f} | {m['full']:.1f} | "
+              f"{m['full'] / m['bare']:.2f} | {m['pe']:.1f} | {m['an'] / m['bare']:.2f} | {m['var']:.1f} |")
+    print("load average (1, 5, 15 min) at end: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     return 0
 
 
