@@ -50,7 +50,6 @@ from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.linalg import cho_solve_banded, cholesky_banded
@@ -361,39 +360,55 @@ def _smoothing_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
 ) -> list[FloatArray]:
     q, c = _fit_spline(y, w, T, fc_over_fs)
-    L = y.shape[0]
     v0, v1, v2, _ = _stencils()
     if not derivatives:
-        return [q[0] + _collocation(L, v0) @ c]
-    s = (_collocation(L, np.concatenate([v0, v1 / T, v2 / T**2])) @ c).reshape(3, L, -1)
-    return [q[k] + s[k] for k in range(3)]
+        return [q[0] + _collocate(c, v0)]
+    return [q[0] + _collocate(c, v0), q[1] + _collocate(c, v1 / T), q[2] + _collocate(c, v2 / T**2)]
 
 
 def _fit_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, *, detrend: bool = True
 ) -> tuple[list[FloatArray], FloatArray]:
     """Quadratic trend [q, q', q''] and B-spline coefficients c (L + 4, k) on knots arange(-5, L + 5)."""
-    L = y.shape[0]
     v0, _, _, _ = _stencils()
     lam = _lam(fc_over_fs)
-    wf = w.astype(np.float64)
+    all_valid = bool(w.all())
     if detrend:
         q, r = _detrend(y, w, T)
     else:  # only for tests of the raw solve
         q, r = [np.zeros_like(y)] * 3, y
-    yw = np.where(w[:, None], r, 0.0)
-    B = _collocation(L, v0)
-    rhs = B.T @ yw
-    factor = (_banded_factor(L, lam, np.packbits(w).tobytes()), False)
+    yw = r if all_valid else np.where(w[:, None], r, 0.0)
+    rhs = _collocate_t(yw, v0)
+    factor = (_banded_factor(y.shape[0], lam, np.packbits(w).tobytes()), False)
     c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
     if lam > _REFINE_LAM:
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
         # costs ~lam*eps relative. Refine with residuals whose penalty part keeps its digits (see
         # _penalty_product); each step gains the factor's lam*eps again.
+        wf = w.astype(np.float64)[:, None]
         for _ in range(1 if lam < 1e9 else 2):  # error after k steps ~ (lam * 1e-15)^(k+1)
-            res = rhs - B.T @ (wf[:, None] * (B @ c)) - lam * _penalty_product(c)
+            res = rhs - _collocate_t(wf * _collocate(c, v0), v0) - lam * _penalty_product(c)
             c = c + cho_solve_banded(factor, res, check_finite=False)
     return q, c
+
+
+def _collocate(c: FloatArray, v: FloatArray) -> FloatArray:
+    """B c: the spline (or, with a derivative stencil, its derivative) at the L samples, (L, k),
+    from the L + 4 coefficients c (L + 4, k); row k is sum_a v[a] c[k + a] (5-tap stencil v)."""
+    L = c.shape[0] - 4
+    out = v[0] * c[0:L]
+    for a in range(1, 5):
+        out += v[a] * c[a : a + L]
+    return out
+
+
+def _collocate_t(y: FloatArray, v: FloatArray) -> FloatArray:
+    """B^T y, (L + 4, k), for samples y (L, k): the transpose of :func:`_collocate`."""
+    L = y.shape[0]
+    out = np.zeros((L + 4, *y.shape[1:]))
+    for a in range(4, -1, -1):
+        out[a : a + L] += v[a] * y
+    return out
 
 
 def _penalty_product(c: FloatArray) -> FloatArray:
@@ -432,22 +447,6 @@ def _banded_factor(L: int, lam: float, w_bits: bytes) -> FloatArray:
     return factor
 
 
-def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:
-    """Rows s(k), k = 0..L-1, from the L + 4 coefficients: 5-tap stencil(s) v (stacked blocks of 5)."""
-    return _collocation_cached(L, np.ascontiguousarray(v, dtype=np.float64).tobytes())
-
-
-@lru_cache(maxsize=64)
-def _collocation_cached(L: int, v_bytes: bytes) -> sp.csr_matrix:
-    v = np.frombuffer(v_bytes, dtype=np.float64)
-    blocks = [
-        sp.diags([np.full(L, vv) for vv in v[i : i + 5]], offsets=range(5), shape=(L, L + 4))
-        for i in range(0, v.size, 5)
-    ]
-    return sp.csr_matrix(sp.vstack(blocks) if len(blocks) > 1 else blocks[0])
-
-
 def clear_caches() -> None:
     """Forget cached spline factorisations (benchmarks measure cold runs with it)."""
     _banded_factor.cache_clear()
-    _collocation_cached.cache_clear()
