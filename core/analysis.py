@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -60,6 +61,7 @@ CONVENTIONS = {
 PIG_PLANE_SIGN = (1.0, 1.0, -1.0)
 
 
+@lru_cache(maxsize=1)
 def _version() -> str:
     try:
         from importlib.metadata import version
@@ -267,38 +269,57 @@ def _check_mass(subject: Subject) -> float:
 # --------------------------------------------------------------------------- stages
 
 
-def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
-    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
-    jc = poses.joint_centres
-    out = {}
-    for side in SIDES:
-        for joint, parent in (("hip", "pelvis"), ("knee", f"{side}_thigh"), ("ankle", f"{side}_shank")):
-            pose = poses.poses[parent]
-            rel = jc[f"{side}_{joint}"] - pose.origin
-            out[f"{side}_{joint}"] = np.einsum("nji,nj->ni", pose.rotation, rel)
-    return out
+_PARENTS = (("hip", "pelvis"), ("knee", "thigh"), ("ankle", "shank"))
 
 
-def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """Constant joint offsets in the parent frame (median over frames) and segment lengths."""
+def _local_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
+    """Joint centres (and the toe point) in their parent frames per frame: name -> (n, 3) m.
+
+    Names "{side}_hip", "{side}_knee", "{side}_ankle" (joint origins) and "{side}_toe" (the
+    foot's distal point in the foot frame)."""
     jc = poses.joint_centres
-    offsets: dict[str, np.ndarray] = {}
-    lengths: dict[str, float] = {}
+    out: dict[str, np.ndarray] = {}
 
     def local(parent: str, point: np.ndarray) -> np.ndarray:
-        return np.nanmedian(local_series(parent, point), axis=0)
-
-    def local_series(parent: str, point: np.ndarray) -> np.ndarray:
         pose = poses.poses[parent]
         return np.einsum("nji,nj->ni", pose.rotation, point - pose.origin)
 
     for side in SIDES:
-        offsets[f"{side}_hip"] = local("pelvis", jc[f"{side}_hip"])
-        offsets[f"{side}_knee"] = local(f"{side}_thigh", jc[f"{side}_knee"])
-        offsets[f"{side}_ankle"] = local(f"{side}_shank", jc[f"{side}_ankle"])
+        for joint, parent in _PARENTS:
+            out[f"{side}_{joint}"] = local(parent if parent == "pelvis" else f"{side}_{parent}",
+                                           jc[f"{side}_{joint}"])
+        out[f"{side}_toe"] = local(f"{side}_foot", poses.distal_points[f"{side}_foot"])
+    return out
+
+
+def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
+    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
+    return {k: v for k, v in _local_series(poses).items() if not k.endswith("_toe")}
+
+
+def _nanmedian0(x: np.ndarray) -> np.ndarray:
+    """np.nanmedian(x, axis=0) of a (n, k) array (same values, NaN for an all-NaN column, no warning)."""
+    if x.shape[0] == 0:
+        return np.full(x.shape[1], np.nan)
+    s = np.sort(x, axis=0)  # NaN sorts last
+    count = np.count_nonzero(~np.isnan(x), axis=0)
+    cols = np.arange(x.shape[1])
+    lo, hi = np.maximum((count - 1) // 2, 0), count // 2
+    return np.where(count > 0, (s[lo, cols] + s[hi, cols]) / 2.0, np.nan)
+
+
+def _segment_lengths(
+    poses: SegmentPoses, series: Mapping[str, np.ndarray] | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Constant joint offsets in the parent frame (median over frames) and segment lengths.
+
+    series: :func:`_local_series` of ``poses`` when already computed."""
+    local = dict(series) if series is not None else _local_series(poses)
+    offsets = {k: _nanmedian0(v) for k, v in local.items()}
+    lengths: dict[str, float] = {}
+    for side in SIDES:
         lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
         lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
-        offsets[f"{side}_toe"] = local(f"{side}_foot", poses.distal_points[f"{side}_foot"])
         lengths[f"{side}_foot"] = float(np.linalg.norm(offsets[f"{side}_toe"]))
     if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
         bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
@@ -425,7 +446,8 @@ def analyze(
         trial, source=options.frames, label_map=dict(options.label_map or {}) or None, static=static,
         subject=subj,
     )
-    offsets, lengths = _segment_lengths(poses)
+    local = _local_series(poses)
+    offsets, lengths = _segment_lengths(poses, local)
 
     assignment = assign_plates(trial, override=dict(options.plates) if options.plates else None)
     loads = foot_wrenches(trial, assignment)
@@ -435,14 +457,22 @@ def analyze(
 
     n = trial.n_frames
     q_raw = chain_coordinates(poses)
-    q, qd, qdd = _derivatives(q_raw, trial.rate_hz, options)
-    feet = _foot_attachment(poses, loads, n)
     # Measured joint centres move in their parent frames (soft tissue, joint-centre estimates):
     # the chain follows them, so lever arms from the ground reaction to each joint are the measured ones.
-    offset_motion = {
-        joint: _derivatives(series, trial.rate_hz, options)
-        for joint, series in joint_offset_series(poses).items()
-    }
+    # One filter call for q and every joint's series (each column is filtered on its own; columns
+    # sharing a NaN pattern share one spline factorisation).
+    moving = [k for k in local if not k.endswith("_toe")]
+    n_q = q_raw.shape[1]
+    xs, xd, xdd = _derivatives(np.concatenate([q_raw, *(local[k] for k in moving)], axis=1),
+                               trial.rate_hz, options)
+
+    def cols(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.ascontiguousarray(xs[:, lo:hi]), np.ascontiguousarray(xd[:, lo:hi]), \
+            np.ascontiguousarray(xdd[:, lo:hi])
+
+    q, qd, qdd = cols(0, n_q)
+    offset_motion = {joint: cols(n_q + 3 * i, n_q + 3 * i + 3) for i, joint in enumerate(moving)}
+    feet = _foot_attachment(poses, loads, n)
 
     time_s = trial.time_s
     base_valid: dict[str, np.ndarray] = {}
