@@ -74,22 +74,61 @@ class SegmentPoses:
 
 
 def orthonormalise(axes: np.ndarray) -> np.ndarray:
-    """Nearest proper rotation (polar decomposition by SVD) to each (3, 3) of (n, 3, 3) axes.
+    """Nearest proper rotation (the orthogonal polar factor) to each (3, 3) of (n, 3, 3) axes.
 
     Columns are the (approximate) axes. Frames with non-finite input, or whose input is
-    left-handed or degenerate, come back NaN.
+    left-handed or degenerate, come back NaN. Computed by Newton's iteration for the polar
+    factor (:func:`_polar`), which agrees with the SVD's U·Vᵀ to rounding.
     """
     a = np.asarray(axes, dtype=float)
     out = np.full(a.shape, np.nan)
-    ok = np.all(np.isfinite(a), axis=(1, 2))
-    if ok.any():
-        det = np.linalg.det(a[ok])
-        u, _, vt = np.linalg.svd(a[ok])
-        r = u @ vt
-        good = det > 1e-12 * np.max(np.abs(a[ok]), axis=(1, 2)) ** 3
-        r[~good] = np.nan
-        out[ok] = r
+    ok = np.flatnonzero(np.all(np.isfinite(a.reshape(a.shape[0], 9)), axis=1))
+    if ok.size:
+        x = a[ok].reshape(ok.size, 9)
+        det = _det_cof(x)[0]
+        good = det > 1e-12 * np.max(np.abs(x), axis=1) ** 3
+        out[ok[good]] = _polar(x[good]).reshape(-1, 3, 3)
     return out
+
+
+# flat (row-major) 3x3 indices: cof[i, j] = r[i+1, j+1] r[i+2, j+2] - r[i+2, j+1] r[i+1, j+2] (mod 3)
+_COF = np.array([[3 * ((i + di) % 3) + (j + dj) % 3 for i in range(3) for j in range(3)]
+                 for di, dj in ((1, 1), (2, 2), (2, 1), (1, 2))]).ravel()
+_POLAR_STEP_TOL = 1e-8  # a Newton step this small leaves an error ~ step²/2, below rounding
+_POLAR_MAX_ITER = 30
+
+
+def _det_cof(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Determinants (m,) and cofactor matrices (m, 9) of flat row-major 3x3 matrices r (m, 9)."""
+    t = r[:, _COF].reshape(r.shape[0], 4, 9)
+    cof = t[:, 0] * t[:, 1] - t[:, 2] * t[:, 3]
+    det = r[:, 0] * cof[:, 0] + r[:, 3] * cof[:, 3] + r[:, 6] * cof[:, 6]
+    return det, cof
+
+
+def _polar(x: np.ndarray) -> np.ndarray:
+    """Orthogonal polar factors of flat 3x3 matrices x (m, 9) with positive determinant.
+
+    Newton's iteration with determinant scaling (Higham 1986): X <- (γX + X⁻ᵀ/γ)/2,
+    γ = det(X)^(-1/3), X⁻ᵀ = cof(X)/det(X); quadratic convergence, each frame stops on its own
+    once its step is below _POLAR_STEP_TOL (so a frame's result does not depend on the others).
+    Frames that do not converge fall back to the SVD.
+    """
+    r = np.array(x, dtype=float)
+    active = np.arange(r.shape[0])
+    for _ in range(_POLAR_MAX_ITER):
+        if not active.size:
+            break
+        cur = r[active]
+        det, cof = _det_cof(cur)
+        g = np.cbrt(det)[:, None]
+        new = 0.5 * (cur / g + cof * (g / det[:, None]))
+        r[active] = new
+        active = active[np.max(np.abs(new - cur), axis=1) >= _POLAR_STEP_TOL]
+    if active.size:
+        u, _, vt = np.linalg.svd(x[active].reshape(-1, 3, 3))
+        r[active] = (u @ vt).reshape(-1, 9)
+    return r
 
 
 def frame_from_z_y(z: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -142,17 +181,20 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     if missing:
         raise MissingMarkersError(missing)
     sp = trial.segment_points
-    poses: dict[str, Pose] = {}
-    for seg, code in _PIG_SEGMENTS.items():
+    n = np.shape(sp["PELO"])[0]
+    axes = np.empty((len(_PIG_SEGMENTS), n, 3, 3))
+    origins = {}
+    for k, (seg, code) in enumerate(_PIG_SEGMENTS.items()):
         o = sp[code + "O"]
-        axes = np.stack([sp[code + "A"] - o, sp[code + "L"] - o, sp[code + "P"] - o], axis=2)
+        for j, point in enumerate("PLA" if seg.endswith("foot") else "ALP"):
+            axes[k, :, :, j] = sp[code + point] - o
         if seg.endswith("foot"):
-            axes = np.stack([-axes[:, :, 2], axes[:, :, 1], axes[:, :, 0]], axis=2)
+            axes[k, :, :, 0] *= -1.0  # our x = -z_PiG, y = y_PiG, z = x_PiG
         # our origins: thigh at the hip centre (FEP), shank at the knee (FEO), foot at the ankle (TIO)
         origin_label = {"FE": "FEP", "TI": "FEO", "FO": "TIO"}.get(code[1:])
-        if origin_label:
-            o = sp[code[0] + origin_label]
-        poses[seg] = Pose(origin=np.array(o, dtype=float), rotation=orthonormalise(axes))
+        origins[seg] = np.array(sp[code[0] + origin_label] if origin_label else o, dtype=float)
+    rotations = orthonormalise(axes.reshape(-1, 3, 3)).reshape(axes.shape)  # one call for every segment
+    poses = {seg: Pose(origin=origins[seg], rotation=rotations[k]) for k, seg in enumerate(_PIG_SEGMENTS)}
     centres = {}
     distal = {}
     for side, s in (("left", "L"), ("right", "R")):
