@@ -711,8 +711,28 @@ def _cycles(
     valid: np.ndarray,
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
     t = state.time_s
-    out: list[dict[str, Any]] = []
     groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
+    # every curve side by side in one (n, k) matrix: one resampling and one mean/SD per cycle set
+    layout: list[tuple[str, str, int, int, tuple[int, ...]]] = []  # key, joint, columns, shape
+    blocks = []
+    col = 0
+    for key, group in groups.items():
+        for j, v in group.items():
+            a = np.asarray(v, dtype=float)
+            flat = a.reshape(a.shape[0], -1)
+            layout.append((key, j, col, col + flat.shape[1], a.shape[1:]))
+            blocks.append(flat)
+            col += flat.shape[1]
+    curves = np.concatenate(blocks, axis=1)
+
+    def split(mat: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+        out: dict[str, dict[str, np.ndarray]] = {key: {} for key in groups}
+        for key, j, lo, hi, shape in layout:
+            out[key][j] = mat[:, lo:hi].reshape((mat.shape[0], *shape))
+        return out
+
+    out: list[dict[str, Any]] = []
+    resampled: list[np.ndarray] = []
     for c in cyc.split_cycles(state.events, side):
         t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
         if t0 < t[0] or t1 > t[-1]:
@@ -725,8 +745,9 @@ def _cycles(
             "foot_off_pct": None if off is None else float(off),
             "valid": bool(np.all(valid[inside])),
         }
-        for key, group in groups.items():
-            entry[key] = {j: cyc.resample_cycle(t, v, t0, t1) for j, v in group.items()}
+        mat = cyc.resample_cycle(t, curves, t0, t1)
+        entry.update(split(mat))
+        resampled.append(mat)
         out.append(entry)
     n_valid = sum(1 for c in out if c["valid"])
     mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
@@ -734,15 +755,19 @@ def _cycles(
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
     mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
     sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
-    for key, group in groups.items():
-        mean[key], sd[key] = {}, {}
-        # kinetics average only the cycles whose every frame had a valid moment
-        use = out if key == "angles_deg" else [c for c in out if c["valid"]]
-        for j in group:
-            shape = np.shape(out[0][key][j]) if out else (101,)
-            stack = np.array([c[key][j] for c in use]) if use else np.full((1, *shape), np.nan)
-            m, s = cyc.mean_sd(stack)
-            mean[key][j], sd[key][j] = m, s
+    # kinetics average only the cycles whose every frame had a valid moment
+    stats = {}
+    for use_all in (True, False):
+        use = [m for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
+        if use:
+            stats[use_all] = tuple(split(x) for x in cyc.mean_sd(np.stack(use)))
+        else:  # no cycle: NaN curves, shaped as the cycles' curves (101 points if there is none)
+            nan = np.full((101, curves.shape[1]), np.nan)
+            stats[use_all] = (split(nan), split(nan)) if out else (
+                {key: {j: np.full(101, np.nan) for j in group} for key, group in groups.items()},) * 2
+    for key in groups:
+        m_sd = stats[key == "angles_deg"]
+        mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
     return out, mean, sd
 
 
