@@ -81,16 +81,23 @@ def cardan_yxz(rotation: np.ndarray) -> np.ndarray:
 
 def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray) -> np.ndarray:
     """Eq. 1: ``R_IJ = R_GI^T R_GJ``; both (n, 3, 3) segment-in-lab rotations -> (n, 3, 3)."""
-    return np.einsum("nki,nkj->nij", r_gi, r_gj)
+    return np.matmul(np.swapaxes(r_gi, -1, -2), r_gj)
 
 
 def unwrap_nan(angles: np.ndarray) -> np.ndarray:
     """Unwrap (n, k) rad along frames, skipping NaN frames (continuity across gaps)."""
     a = np.array(angles, dtype=float, copy=True)
+    finite = np.isfinite(a)
+    groups: dict[bytes, list[int]] = {}  # columns sharing a NaN pattern are unwrapped together
     for k in range(a.shape[1]):
-        ok = np.isfinite(a[:, k])
-        if ok.any():
-            a[ok, k] = np.unwrap(a[ok, k])
+        groups.setdefault(np.packbits(finite[:, k]).tobytes(), []).append(k)
+    for cols in groups.values():
+        ok = finite[:, cols[0]]
+        if ok.all():
+            a[:, cols] = np.unwrap(a[:, cols], axis=0)
+        elif ok.any():
+            sel = np.ix_(np.flatnonzero(ok), np.asarray(cols))
+            a[sel] = np.unwrap(a[sel], axis=0)
     return a
 
 
@@ -111,18 +118,22 @@ def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np
     itself. Off for the dynamics (the chain's ankle joint sits in the shank frame), on for the
     clinical report.
     """
-    out = {"upper_body": unwrap_nan(cardan_yxz(_rotation_of(poses, "pelvis")))}
     table = getattr(poses, "poses", poses)
     torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
+    names = ["upper_body"]
+    rotations = [_rotation_of(poses, "pelvis")]
     for joint, prox, dist in JOINTS:
         if prox in table and dist in table:  # type: ignore[operator]
             r_prox = _rotation_of(poses, prox)
             side = joint.split("_")[0]
             if joint.endswith("ankle") and torsion.get(side):
                 r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
-            rel = relative_rotation(r_prox, _rotation_of(poses, dist))
-            out[joint] = unwrap_nan(cardan_yxz(rel))
-    return out
+            names.append(joint)
+            rotations.append(relative_rotation(r_prox, _rotation_of(poses, dist)))
+    # every joint's angles in one Cardan decomposition and one unwrap (both column by column)
+    angles = cardan_yxz(np.stack(rotations, axis=1))  # (n, joints, 3)
+    flat = unwrap_nan(angles.reshape(angles.shape[0], -1))
+    return {name: flat[:, 3 * i : 3 * i + 3] for i, name in enumerate(names)}
 
 
 def clinical_angles(chain_angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
