@@ -81,14 +81,17 @@ def orthonormalise(axes: np.ndarray) -> np.ndarray:
     factor (:func:`_polar`), which agrees with the SVD's U·Vᵀ to rounding.
     """
     a = np.asarray(axes, dtype=float)
-    out = np.full(a.shape, np.nan)
-    ok = np.flatnonzero(np.all(np.isfinite(a.reshape(a.shape[0], 9)), axis=1))
-    if ok.size:
-        x = a[ok].reshape(ok.size, 9)
-        det = _det_cof(x)[0]
-        good = det > 1e-12 * np.max(np.abs(x), axis=1) ** 3
-        out[ok[good]] = _polar(x[good]).reshape(-1, 3, 3)
-    return out
+    n = a.shape[0]
+    x = np.ascontiguousarray(a.reshape(n, 9).T)  # (9, n): entry-major, each entry contiguous
+    out = np.full((9, n), np.nan)
+    with np.errstate(invalid="ignore", over="ignore"):
+        det, cof = _det_cof(x)
+        good = np.isfinite(x).all(axis=0) & (det > 1e-12 * np.max(np.abs(x), axis=0) ** 3)
+    if good.all():
+        out = _polar(x, det, cof)
+    elif good.any():
+        out[:, good] = _polar(x[:, good], det[good], cof[:, good])
+    return out.T.reshape(a.shape)
 
 
 # flat (row-major) 3x3 indices: cof[i, j] = r[i+1, j+1] r[i+2, j+2] - r[i+2, j+1] r[i+1, j+2] (mod 3)
@@ -99,15 +102,16 @@ _POLAR_MAX_ITER = 30
 
 
 def _det_cof(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Determinants (m,) and cofactor matrices (m, 9) of flat row-major 3x3 matrices r (m, 9)."""
-    t = r[:, _COF].reshape(r.shape[0], 4, 9)
-    cof = t[:, 0] * t[:, 1] - t[:, 2] * t[:, 3]
-    det = r[:, 0] * cof[:, 0] + r[:, 3] * cof[:, 3] + r[:, 6] * cof[:, 6]
+    """Determinants (m,) and cofactor matrices (9, m) of 3x3 matrices r (9, m), entries row-major."""
+    t = r[_COF].reshape(4, 9, r.shape[1])
+    cof = t[0] * t[1] - t[2] * t[3]
+    det = r[0] * cof[0] + r[3] * cof[3] + r[6] * cof[6]
     return det, cof
 
 
-def _polar(x: np.ndarray) -> np.ndarray:
-    """Orthogonal polar factors of flat 3x3 matrices x (m, 9) with positive determinant.
+def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
+    """Orthogonal polar factors (9, m) of 3x3 matrices x (9, m) (entries row-major) with positive
+    determinant; det (m,) and cof (9, m) are x's (:func:`_det_cof`).
 
     Newton's iteration with determinant scaling (Higham 1986): X <- (γX + X⁻ᵀ/γ)/2,
     γ = det(X)^(-1/3), X⁻ᵀ = cof(X)/det(X); quadratic convergence, each frame stops on its own
@@ -115,19 +119,23 @@ def _polar(x: np.ndarray) -> np.ndarray:
     Frames that do not converge fall back to the SVD.
     """
     r = np.array(x, dtype=float)
-    active = np.arange(r.shape[0])
-    for _ in range(_POLAR_MAX_ITER):
-        if not active.size:
+    idx = np.arange(r.shape[1])
+    cur = x
+    for it in range(_POLAR_MAX_ITER):
+        if it:
+            det, cof = _det_cof(cur)
+        g = np.cbrt(det)
+        new = 0.5 * (cur / g + cof * (g / det))
+        moving = np.max(np.abs(new - cur), axis=0) >= _POLAR_STEP_TOL
+        r[:, idx] = new
+        if not moving.all():
+            idx, new = idx[moving], new[:, moving]
+        if not idx.size:
             break
-        cur = r[active]
-        det, cof = _det_cof(cur)
-        g = np.cbrt(det)[:, None]
-        new = 0.5 * (cur / g + cof * (g / det[:, None]))
-        r[active] = new
-        active = active[np.max(np.abs(new - cur), axis=1) >= _POLAR_STEP_TOL]
-    if active.size:
-        u, _, vt = np.linalg.svd(x[active].reshape(-1, 3, 3))
-        r[active] = (u @ vt).reshape(-1, 9)
+        cur = new
+    if idx.size:
+        u, _, vt = np.linalg.svd(x[:, idx].T.reshape(-1, 3, 3))
+        r[:, idx] = (u @ vt).reshape(-1, 9).T
     return r
 
 
@@ -180,6 +188,11 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     missing = file_points_missing(trial)
     if missing:
         raise MissingMarkersError(missing)
+    return _poses_from_file(trial)
+
+
+def _poses_from_file(trial: Trial) -> SegmentPoses:
+    """:func:`poses_from_file` once the points are known to be present."""
     sp = trial.segment_points
     n = np.shape(sp["PELO"])[0]
     axes = np.empty((len(_PIG_SEGMENTS), n, 3, 3))
@@ -208,7 +221,9 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     for side, s in (("left", "L"), ("right", "R")):
         if trial.markers.has(s + "ANK"):
             torsion[side] = ankle_axis_torsion(poses[f"{side}_shank"], trial.markers.get(s + "ANK"), side)
-    return SegmentPoses(poses, centres, distal, "file", {}, _valid(poses, trial.n_frames), torsion)
+    valid = np.isfinite(rotations).all(axis=(0, 2, 3))
+    valid &= np.isfinite(np.stack(list(origins.values()))).all(axis=(0, 2))
+    return SegmentPoses(poses, centres, distal, "file", {}, valid, torsion)
 
 
 def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> float:
@@ -222,13 +237,6 @@ def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> floa
     tau = np.arctan2(-a, b) if side == "left" else np.arctan2(a, -b)
     tau = tau[np.isfinite(tau)]
     return float(np.median(tau)) if tau.size else 0.0
-
-
-def _valid(poses: Mapping[str, Pose], n: int) -> np.ndarray:
-    ok = np.ones(n, dtype=bool)
-    for p in poses.values():
-        ok &= np.all(np.isfinite(p.origin), axis=1) & np.all(np.isfinite(p.rotation), axis=(1, 2))
-    return ok
 
 
 # --- entry point --------------------------------------------------------------------------------
@@ -255,10 +263,12 @@ def segment_poses(
     """
     if source not in ("auto", "file", "markers"):
         raise ParameterError("source", f"must be 'auto', 'file' or 'markers', not {source!r}")
-    if source == "file" or (source == "auto" and not file_points_missing(trial)):
-        if source == "file" and file_points_missing(trial):
-            raise MissingMarkersError(file_points_missing(trial))
-        return poses_from_file(trial)
+    if source in ("auto", "file"):
+        missing = file_points_missing(trial)
+        if not missing:
+            return _poses_from_file(trial)
+        if source == "file":
+            raise MissingMarkersError(missing)
     from core.markersets import poses_from_markers
 
     return poses_from_markers(trial, label_map=label_map, static=static, subject=subject,
