@@ -30,7 +30,7 @@ from core import cycles as cyc
 from core.errors import NoForcePlatesError, ParameterError
 from core.filtering import FilterSpec, lowpass, smooth_derivatives
 from core.forceplates import assign_plates, foot_wrenches
-from core.frames import SegmentPoses, segment_poses
+from core.frames import SegmentPoses, cross, segment_poses
 from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
 from core.rnea import joint_moments, joint_powers, joint_reaction_forces, joint_torques, rnea, root_residual
@@ -383,7 +383,7 @@ def _foot_attachment(
         force = np.nan_to_num(load.force)
         cop = load.cop
         arm = np.where(np.isfinite(cop), cop - pose.origin, 0.0)
-        moment = np.cross(arm, force) + np.nan_to_num(load.free_moment)
+        moment = cross(arm, force) + np.nan_to_num(load.free_moment)
         rt = np.swapaxes(pose.rotation, 1, 2)
         f_local = np.einsum("nij,nj->ni", rt, force)
         m_local = np.einsum("nij,nj->ni", rt, moment)

@@ -142,13 +142,30 @@ def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
 def frame_from_z_y(z: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(n, 3, 3) right-handed frame with z exactly along ``z`` and y in the (z, y) plane."""
     ez = _unit(z)
-    ex = _unit(np.cross(y, ez))
-    ey = np.cross(ez, ex)
-    return np.stack([ex, ey, ez], axis=2)
+    ex = _unit(cross(y, ez))
+    r = np.empty((*ex.shape, 3))
+    r[..., 0], r[..., 1], r[..., 2] = ex, cross(ez, ex), ez
+    return r
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of (..., 3) arrays (broadcast): np.cross's values without its axis handling."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def norm(v: np.ndarray) -> np.ndarray:
+    """|v| of (..., 3) vectors, shape (..., 1): np.linalg.norm(v, axis=-1, keepdims=True)'s values."""
+    x, y, z = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = norm(v)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, v / n, np.nan)
 
@@ -276,6 +293,6 @@ def segment_poses(
 
 
 __all__ = [
-    "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "frame_from_z_y", "orthonormalise",
-    "poses_from_file", "segment_poses",
+    "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "cross", "frame_from_z_y", "norm",
+    "orthonormalise", "poses_from_file", "segment_poses",
 ]

@@ -25,11 +25,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
+from functools import lru_cache
 
 import numpy as np
 
 from core.errors import MissingMarkersError, ParameterError
-from core.frames import Pose, SegmentPoses, frame_from_z_y
+from core.frames import Pose, SegmentPoses, cross, frame_from_z_y, norm
 from core.trial import Subject, Trial
 
 MARKER_DIAMETER_DEFAULT_M = 0.014  # Plug-in Gait's default marker diameter
@@ -104,6 +105,7 @@ QUALISYS_CAST_MAP: dict[str, str] = dict(MARKER_SETS["isb_cast"].labels)
 """The ISB/CAST map as a plain label map (kept for callers of the earlier example)."""
 
 
+@lru_cache(maxsize=4096)
 def _norm(label: str) -> str:
     return " ".join(label.split()).casefold()
 
@@ -246,7 +248,7 @@ def check_markers(m: _Named | Mapping[str, np.ndarray], *, static: bool = False)
 
 
 def _median_norm(v: np.ndarray) -> float:
-    d = np.linalg.norm(v, axis=1)
+    d = norm(v)[:, 0]
     d = d[np.isfinite(d)]
     return float(np.median(d)) if d.size else float("nan")
 
@@ -321,7 +323,7 @@ def pelvis_axes(m: _Named | Mapping[str, np.ndarray]) -> np.ndarray:
     mid_asis = 0.5 * (m["LASI"] + m["RASI"])
     y = m["LASI"] - m["RASI"]
     fwd = mid_asis - sacrum
-    z = np.cross(fwd, y)
+    z = cross(fwd, y)
     return frame_from_z_y(z, y)
 
 
@@ -358,11 +360,11 @@ def chord(a: np.ndarray, b: np.ndarray, c: np.ndarray, delta: float) -> np.ndarr
     a: wand marker, b: proximal joint centre, c: lateral marker at the joint; (n, 3) m.
     """
     bc = b - c
-    n_bc = np.linalg.norm(bc, axis=1, keepdims=True)
+    n_bc = norm(bc)
     e1 = bc / n_bc
     ac = a - c
     perp = ac - np.sum(ac * e1, axis=1, keepdims=True) * e1
-    e2 = perp / np.linalg.norm(perp, axis=1, keepdims=True)
+    e2 = perp / norm(perp)
     cos_t = np.clip(delta / n_bc, -1.0, 1.0)
     sin_t = np.sqrt(1.0 - cos_t**2)
     return c + delta * (cos_t * e1 - sin_t * e2)
@@ -373,11 +375,11 @@ def rotate_about(p: np.ndarray, axis_from: np.ndarray, axis_to: np.ndarray, angl
     if angle == 0:
         return p
     k = axis_to - axis_from
-    k = k / np.linalg.norm(k, axis=1, keepdims=True)
+    k = k / norm(k)
     v = p - axis_from
     cos, sin = np.cos(angle), np.sin(angle)
     kv = np.sum(k * v, axis=1, keepdims=True)
-    return axis_from + v * cos + np.cross(k, v) * sin + k * kv * (1.0 - cos)
+    return axis_from + v * cos + cross(k, v) * sin + k * kv * (1.0 - cos)
 
 
 def _rot_axis(axis: int, angle: float) -> np.ndarray:
@@ -418,12 +420,12 @@ def anatomical_foot(heel: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -
     10-11° of inversion; see docs/kinematics.md.)
     """
     ex = _unit(toe - heel)
-    ez = _unit(np.cross(ex, ankle_axes[:, :, 1]))
-    return np.stack([ex, np.cross(ez, ex), ez], axis=2)
+    ez = _unit(cross(ex, ankle_axes[:, :, 1]))
+    return np.stack([ex, cross(ez, ex), ez], axis=2)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = norm(v)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, v / n, np.nan)
 
