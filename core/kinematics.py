@@ -86,19 +86,22 @@ def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray) -> np.ndarray:
 
 def unwrap_nan(angles: np.ndarray) -> np.ndarray:
     """Unwrap (n, k) rad along frames, skipping NaN frames (continuity across gaps)."""
-    a = np.array(angles, dtype=float, copy=True)
+    a = np.asarray(angles, dtype=float)
     finite = np.isfinite(a)
-    groups: dict[bytes, list[int]] = {}  # columns sharing a NaN pattern are unwrapped together
-    for k in range(a.shape[1]):
-        groups.setdefault(np.packbits(finite[:, k]).tobytes(), []).append(k)
-    for cols in groups.values():
-        ok = finite[:, cols[0]]
-        if ok.all():
-            a[:, cols] = np.unwrap(a[:, cols], axis=0)
-        elif ok.any():
-            sel = np.ix_(np.flatnonzero(ok), np.asarray(cols))
-            a[sel] = np.unwrap(a[sel], axis=0)
-    return a
+    if not finite.all():
+        # Every NaN takes the last valid value before it (the first valid one before the first): the
+        # steps inside a gap are 0 and add nothing, the step across a gap is the one between the valid
+        # samples on either side, so unwrapping every column gives the unwrap of its valid samples.
+        rows = np.arange(a.shape[0])[:, None]
+        a = np.take_along_axis(a, np.maximum.accumulate(
+            np.where(finite, rows, np.argmax(finite, axis=0)), axis=0), axis=0)
+    out = np.array(a, copy=True)
+    # np.unwrap changes nothing in a column whose every step is below π: unwrap only the others
+    jumps = ~(np.abs(np.diff(a, axis=0)) < np.pi).all(axis=0)
+    if jumps.any():
+        out[:, jumps] = np.unwrap(a[:, jumps], axis=0)
+    out[~finite] = np.nan
+    return out
 
 
 def _rotation_of(poses: object, name: str) -> np.ndarray:
