@@ -315,7 +315,8 @@ def _segment_lengths(
 
     series: :func:`_local_series` of ``poses`` when already computed."""
     local = dict(series) if series is not None else _local_series(poses)
-    offsets = {k: _nanmedian0(v) for k, v in local.items()}
+    medians = _nanmedian0(np.concatenate(list(local.values()), axis=1))  # one sort for every series
+    offsets = {k: medians[3 * i : 3 * i + 3].copy() for i, k in enumerate(local)}
     lengths: dict[str, float] = {}
     for side in SIDES:
         lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
@@ -732,11 +733,11 @@ def _cycles(
         return out
 
     out: list[dict[str, Any]] = []
-    resampled: list[np.ndarray] = []
-    for c in cyc.split_cycles(state.events, side):
+    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= t[0] and c.end_s <= t[-1]]
+    resampled = list(cyc.resample_cycles(t, curves, np.array([c.start_s for c in inside_t]),
+                                         np.array([c.end_s for c in inside_t]))) if inside_t else []
+    for c, mat in zip(inside_t, resampled, strict=True):
         t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
-        if t0 < t[0] or t1 > t[-1]:
-            continue
         # the closing strike belongs to the next cycle: validity is judged on [t0, t1)
         inside = (t >= t0) & (t < t1)
         entry: dict[str, Any] = {
@@ -745,9 +746,7 @@ def _cycles(
             "foot_off_pct": None if off is None else float(off),
             "valid": bool(np.all(valid[inside])),
         }
-        mat = cyc.resample_cycle(t, curves, t0, t1)
         entry.update(split(mat))
-        resampled.append(mat)
         out.append(entry)
     n_valid = sum(1 for c in out if c["valid"])
     mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}

@@ -109,26 +109,11 @@ def resample_cycle(
     grid point is NaN when a sample bracketing it is NaN (a gap in the cycle stays a gap), or
     when it lies outside [t[0], t[-1]].
     """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if t.ndim != 1 or y.shape[:1] != t.shape or t.size < 2:
-        raise ParameterError("t", f"t must be (n,) with n >= 2 and y (n, ...); got {t.shape} and {y.shape}")
-    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
-        raise ParameterError("t1", f"the cycle must end after it starts, got [{t0}, {t1}]")
-    if n_points < 2:
-        raise ParameterError("n_points", "must be >= 2")
-    if np.any(np.diff(t) <= 0):
-        raise ParameterError("t", "sample times must increase")
+    t, y = _check_signal(t, y, n_points)
+    _check_cycle(t0, t1)
     grid = cycle_grid(t0, t1, n_points)
     flat = y.reshape(t.size, -1)
-    outside = (grid < t[0]) | (grid > t[-1])
-    g = np.clip(grid, t[0], t[-1])
-    hi = np.clip(np.searchsorted(t, g, side="left"), 1, t.size - 1)
-    lo = hi - 1
-    w = ((g - t[lo]) / (t[hi] - t[lo]))[:, None]
-    y_lo, y_hi = flat[lo], flat[hi]
-    # On a sample (w = 0 or 1) only that sample counts, so a NaN neighbour does not spread.
-    lin = np.where(w == 0.0, y_lo, np.where(w == 1.0, y_hi, (1.0 - w) * y_lo + w * y_hi))
+    lin, g, lo, hi = _linear(t, flat, grid)
     if method == "linear":
         out = lin
     elif method == "cubic":
@@ -145,8 +130,61 @@ def resample_cycle(
         out[np.isnan(lin)] = np.nan
     else:
         raise ParameterError("method", f"must be 'linear' or 'cubic', got {method!r}")
-    out[outside] = np.nan
+    out[(grid < t[0]) | (grid > t[-1])] = np.nan
     return out.reshape((n_points, *y.shape[1:]))
+
+
+def resample_cycles(
+    t: np.ndarray, y: np.ndarray, starts: np.ndarray, ends: np.ndarray, n_points: int = 101
+) -> np.ndarray:
+    """Several cycles at once, linear: ``resample_cycle(t, y, starts[i], ends[i])`` for every i.
+
+    t (n,) s increasing; y (n, ...) any unit; starts, ends (n_cycles,) s. Returns
+    (n_cycles, n_points, ...), the same values as the cycles one by one.
+    """
+    t, y = _check_signal(t, y, n_points)
+    t0 = np.asarray(starts, dtype=float).reshape(-1)
+    t1 = np.asarray(ends, dtype=float).reshape(-1)
+    if t0.shape != t1.shape:
+        raise ParameterError("ends", f"starts and ends differ in length: {t0.size} and {t1.size}")
+    for a, b in zip(t0.tolist(), t1.tolist(), strict=True):
+        _check_cycle(a, b)
+    grid = (t0[:, None] + (t1 - t0)[:, None] * np.linspace(0.0, 1.0, n_points)).reshape(-1)  # cycle_grid's
+    out = _linear(t, y.reshape(t.size, -1), grid)[0]
+    out[(grid < t[0]) | (grid > t[-1])] = np.nan
+    return out.reshape((t0.size, n_points, *y.shape[1:]))
+
+
+def _check_signal(t: np.ndarray, y: np.ndarray, n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.shape[:1] != t.shape or t.size < 2:
+        raise ParameterError("t", f"t must be (n,) with n >= 2 and y (n, ...); got {t.shape} and {y.shape}")
+    if n_points < 2:
+        raise ParameterError("n_points", "must be >= 2")
+    if np.any(np.diff(t) <= 0):
+        raise ParameterError("t", "sample times must increase")
+    return t, y
+
+
+def _check_cycle(t0: float, t1: float) -> None:
+    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+        raise ParameterError("t1", f"the cycle must end after it starts, got [{t0}, {t1}]")
+
+
+def _linear(
+    t: np.ndarray, flat: np.ndarray, grid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Piecewise-linear values (m, k) of flat (n, k) at grid (m,) s clipped to [t[0], t[-1]], with
+    the clipped grid and the bracketing sample indices (lo, hi)."""
+    g = np.clip(grid, t[0], t[-1])
+    hi = np.clip(np.searchsorted(t, g, side="left"), 1, t.size - 1)
+    lo = hi - 1
+    w = ((g - t[lo]) / (t[hi] - t[lo]))[:, None]
+    y_lo, y_hi = flat[lo], flat[hi]
+    # On a sample (w = 0 or 1) only that sample counts, so a NaN neighbour does not spread.
+    lin = np.where(w == 0.0, y_lo, np.where(w == 1.0, y_hi, (1.0 - w) * y_lo + w * y_hi))
+    return lin, g, lo, hi
 
 
 def mean_sd(curves: np.ndarray, *, ddof: int = 1) -> tuple[np.ndarray, np.ndarray]:
