@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.cycles import cycle_grid, mean_sd, resample_cycle, split_cycles
+from core.cycles import cycle_grid, mean_sd, resample_cycle, resample_cycles, split_cycles
 from core.errors import ParameterError
 from core.trial import Event
 
@@ -83,3 +83,17 @@ def test_mean_sd_over_cycles_nan_aware():
     assert np.isnan(sd[2])  # one cycle has no SD
     mean, sd = mean_sd(np.full((2, 4, 3), np.nan))
     assert np.all(np.isnan(mean)) and np.all(np.isnan(sd))
+
+
+def test_resample_cycles_equals_one_by_one():
+    rng = np.random.default_rng(3)
+    t = 0.2 + np.arange(300) / 100.0
+    y = rng.normal(size=(300, 4, 3))
+    y[40:46, 1] = np.nan
+    starts, ends = np.array([0.35, 1.0, 2.1, 2.9]), np.array([1.0, 1.93, 3.2, 3.4])  # last two pass t[-1]
+    many = resample_cycles(t, y, starts, ends)
+    assert many.shape == (4, 101, 4, 3)
+    for i, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        np.testing.assert_array_equal(many[i], resample_cycle(t, y, a, b))
+    with pytest.raises(ParameterError):
+        resample_cycles(t, y, starts, starts)

@@ -142,3 +142,18 @@ def test_orthonormalise_rejects_left_handed_and_nan():
     r = orthonormalise(a)
     assert np.allclose(r[0], np.eye(3))
     assert np.all(np.isnan(r[1])) and np.all(np.isnan(r[2]))
+
+
+def test_orthonormalise_is_the_svd_polar_factor():
+    rng = np.random.default_rng(7)
+    q = np.linalg.qr(rng.normal(size=(400, 3, 3)))[0]
+    q *= np.sign(np.linalg.det(q))[:, None, None]
+    for noise in (1e-6, 0.05, 1.0):  # near-orthonormal to far from it, columns of unequal length
+        a = q * rng.uniform(0.02, 2.0, size=(400, 1, 3)) + noise * rng.normal(size=(400, 3, 3))
+        r = orthonormalise(a)
+        good = np.linalg.det(a) > 0
+        u, _, vt = np.linalg.svd(a[good])
+        np.testing.assert_allclose(r[good], u @ vt, rtol=0, atol=1e-12)
+        rtr = np.einsum("nki,nkj->nij", r[good], r[good])
+        np.testing.assert_allclose(rtr, np.broadcast_to(np.eye(3), rtr.shape), rtol=0, atol=1e-14)
+        assert np.all(np.isnan(r[~good]))

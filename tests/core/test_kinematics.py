@@ -121,6 +121,21 @@ def test_unwrap_across_pi_and_nan():
     assert np.isnan(u[3, 0]) and u[4, 0] == pytest.approx(-3.0 + 2 * np.pi)
 
 
+def test_unwrap_nan_equals_unwrapping_each_columns_valid_samples():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        n, k = rng.integers(1, 40), rng.integers(1, 6)
+        a = np.angle(np.exp(1j * np.cumsum(rng.normal(scale=1.5, size=(n, k)), axis=0)))
+        a[rng.random((n, k)) < 0.4] = np.nan
+        a[:, 0] = np.nan if rng.random() < 0.2 else a[:, 0]
+        want = a.copy()
+        for j in range(k):
+            ok = np.isfinite(a[:, j])
+            if ok.any():
+                want[ok, j] = np.unwrap(a[ok, j])
+        np.testing.assert_array_equal(unwrap_nan(a), want)
+
+
 def test_chain_coordinates_order_and_reconstruction():
     poses = _posture(left_hip=(10, 5, -3), left_knee=(40, 2, 1), right_ankle=(-12, 3, 4))
     poses["pelvis"] = Pose(np.array([[1.0, 2.0, 3.0]] * 2), poses["pelvis"].rotation)
