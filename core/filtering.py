@@ -244,13 +244,19 @@ def _run(
     n = shape[0]
     y = a.reshape(n, int(np.prod(shape[1:], dtype=np.int64)))
     finite = np.isfinite(y)
-    out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
     T = 1.0 / float(rate_hz)
-    for cols in _group_columns(finite).values():
+    groups = list(_group_columns(finite).values())
+    pieces = []
+    for cols in groups:
         pattern = finite[:, cols[0]]
         sel: slice | list[int] = slice(None) if len(cols) == y.shape[1] else cols  # views when possible
         for lo, hi in _segments(pattern, spec):
-            res = _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)
+            pieces.append((lo, hi, sel, _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)))
+    if len(pieces) == 1 and pieces[0][:2] == (0, n) and pieces[0][2] == slice(None):
+        out = pieces[0][3]  # one NaN pattern, one segment over every sample: the results as they are
+    else:
+        out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
+        for lo, hi, sel, res in pieces:
             for o, r in zip(out, res, strict=True):
                 o[lo:hi, sel] = r
     full = [o.reshape(shape) for o in out]
@@ -314,9 +320,11 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     rhs = np.einsum("li,lk->ik", Vw, y if w.all() else y[w])
     coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # (3, k); u in [-1, 1]: well conditioned
     q = np.einsum("li,ik->lk", V, coef)
-    qd = (coef[1] + 2.0 * coef[2] * u[:, None]) / (h * T)
-    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)
-    return [q, qd, np.array(qdd)], y - q
+    qd = np.multiply(2.0 * coef[2], u[:, None])
+    qd += coef[1]
+    qd /= h * T  # (coef[1] + 2 coef[2] u) / (h T), in place
+    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)  # constant: a read-only view
+    return [q, qd, qdd], y - q
 
 
 def _butterworth(y: FloatArray, fc_over_fs: float, order: int) -> FloatArray:
@@ -361,9 +369,12 @@ def _smoothing_spline(
 ) -> list[FloatArray]:
     q, c = _fit_spline(y, w, T, fc_over_fs)
     v0, v1, v2, _ = _stencils()
-    if not derivatives:
-        return [q[0] + _collocate(c, v0)]
-    return [q[0] + _collocate(c, v0), q[1] + _collocate(c, v1 / T), q[2] + _collocate(c, v2 / T**2)]
+    out = []
+    for k, v in enumerate((v0, v1 / T, v2 / T**2) if derivatives else (v0,)):
+        s = _collocate(c, v)
+        s += q[k]  # = q[k] + s, in place (fewer large temporaries)
+        out.append(s)
+    return out
 
 
 def _fit_spline(
@@ -397,8 +408,9 @@ def _collocate(c: FloatArray, v: FloatArray) -> FloatArray:
     from the L + 4 coefficients c (L + 4, k); row k is sum_a v[a] c[k + a] (5-tap stencil v)."""
     L = c.shape[0] - 4
     out = v[0] * c[0:L]
+    tmp = np.empty_like(out)
     for a in range(1, 5):
-        out += v[a] * c[a : a + L]
+        out += np.multiply(v[a], c[a : a + L], out=tmp)
     return out
 
 
@@ -406,8 +418,9 @@ def _collocate_t(y: FloatArray, v: FloatArray) -> FloatArray:
     """B^T y, (L + 4, k), for samples y (L, k): the transpose of :func:`_collocate`."""
     L = y.shape[0]
     out = np.zeros((L + 4, *y.shape[1:]))
+    tmp = np.empty_like(y)
     for a in range(4, -1, -1):
-        out[a : a + L] += v[a] * y
+        out[a : a + L] += np.multiply(v[a], y, out=tmp)
     return out
 
 
