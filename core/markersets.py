@@ -235,6 +235,8 @@ def check_markers(m: _Named | Mapping[str, np.ndarray], *, static: bool = False)
         }
         for seg, labels in need.items():
             gone = [lab(x) for x in labels if x not in m]
+            if not gone:
+                continue
             for alt, medial in ((s + "THI", s + "KNM"), (s + "TIB", s + "MED")):
                 if alternatives and lab(alt) in gone:
                     gone[gone.index(lab(alt))] = f"{lab(alt)} (or {lab(medial)})"
@@ -571,9 +573,9 @@ def poses_from_markers(
         centres[f"{side}_ankle"] = c["ajc"]
         distal[f"{side}_thigh"], distal[f"{side}_shank"] = c["kjc"], c["ajc"]
         distal[f"{side}_foot"] = m[s + "TOE"]
-    valid = np.ones(trial.n_frames, dtype=bool)
-    for p in poses.values():
-        valid &= np.all(np.isfinite(p.origin), axis=1) & np.all(np.isfinite(p.rotation), axis=(1, 2))
+    n = trial.n_frames
+    valid = np.isfinite(np.concatenate([np.concatenate([p.origin, p.rotation.reshape(n, 9)], axis=1)
+                                        for p in poses.values()], axis=1)).all(axis=1)
     assumed = {**chain["assumed"], **{f"static_offsets_rad.{k}": v for k, v in offset_assumed.items()}}
     return SegmentPoses(poses, centres, distal, "markers", assumed, valid, torsion,
                         marker_set=m.set_name, methods=methods)
