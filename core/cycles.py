@@ -177,8 +177,8 @@ def _linear(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Piecewise-linear values (m, k) of flat (n, k) at grid (m,) s clipped to [t[0], t[-1]], with
     the clipped grid and the bracketing sample indices (lo, hi)."""
-    g = np.clip(grid, t[0], t[-1])
-    hi = np.clip(np.searchsorted(t, g, side="left"), 1, t.size - 1)
+    g = np.minimum(np.maximum(grid, t[0]), t[-1])  # np.clip's values, without its overhead
+    hi = np.minimum(np.maximum(np.searchsorted(t, g, side="left"), 1), t.size - 1)
     lo = hi - 1
     w = ((g - t[lo]) / (t[hi] - t[lo]))[:, None]
     y_lo, y_hi = flat[lo], flat[hi]

@@ -205,8 +205,8 @@ def _segments(finite: NDArray[np.bool_], spec: FilterSpec) -> list[tuple[int, in
     if idx.size == 0:
         return []
     breaks = np.flatnonzero(np.diff(idx) - 1 > spec.max_gap_frames)
-    starts = np.r_[idx[0], idx[breaks + 1]]
-    stops = np.r_[idx[breaks], idx[-1]] + 1
+    starts = np.concatenate((idx[:1], idx[breaks + 1]))
+    stops = np.concatenate((idx[breaks], idx[-1:])) + 1
     min_len = _butterworth_padlen(spec.butterworth_order) + 1 if spec.method == "butterworth" else 0
     out = []
     for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
@@ -315,9 +315,10 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     h = max((L - 1) / 2.0, 1.0)
     u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
     V = np.stack([np.ones(L), u, u * u], axis=1)
-    Vw = V[w]
+    all_valid = bool(w.all())
+    Vw = V if all_valid else V[w]
     # einsum, not BLAS matmul: these skinny products are tiny, and threaded BLAS contends on small hosts
-    rhs = np.einsum("li,lk->ik", Vw, y if w.all() else y[w])
+    rhs = np.einsum("li,lk->ik", Vw, y if all_valid else y[w])
     coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # (3, k); u in [-1, 1]: well conditioned
     q = np.einsum("li,ik->lk", V, coef)
     qd = np.multiply(2.0 * coef[2], u[:, None])
