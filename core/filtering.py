@@ -399,7 +399,8 @@ def _fit_spline(
         # _penalty_product); each step gains the factor's lam*eps again.
         wf = w.astype(np.float64)[:, None]
         for _ in range(1 if lam < 1e9 else 2):  # error after k steps ~ (lam * 1e-15)^(k+1)
-            res = rhs - _collocate_t(wf * _collocate(c, v0), v0) - lam * _penalty_product(c)
+            bc = _collocate(c, v0) if all_valid else wf * _collocate(c, v0)  # W B c (W = 1: B c)
+            res = rhs - _collocate_t(bc, v0) - lam * _penalty_product(c)
             c = c + cho_solve_banded(factor, res, check_finite=False)
     return q, c
 
@@ -436,9 +437,10 @@ def _penalty_product(c: FloatArray) -> FloatArray:
     nz = z.shape[0]
     n_int = nz - 2  # knot intervals [k, k+1], k = 0..L-2
     m = np.zeros_like(z)
+    tmp = np.empty_like(z[:n_int])
     for j in range(3):
         for i in range(3):
-            m[j : j + n_int] += _E2[j, i] * z[i : i + n_int]
+            m[j : j + n_int] += np.multiply(_E2[j, i], z[i : i + n_int], out=tmp)
     # D3^T m = -(third differences of m zero-padded by 3 on both ends), successive again
     return -np.diff(np.pad(m, ((3, 3), (0, 0))), n=3, axis=0)
 
