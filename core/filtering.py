@@ -450,19 +450,44 @@ def _banded_factor(L: int, lam: float, w_bits: bytes) -> FloatArray:
     """Cholesky factor (upper banded) of B^T W B + lam G; cached: every column, every call of one
     analysis with the same length, weights and cutoff shares it. Read-only."""
     w = np.unpackbits(np.frombuffer(w_bits, dtype=np.uint8), count=L).astype(np.float64)
+    if L >= _EDGE + 7 and w.all():
+        # unit weights: the band is constant away from the ends; its columns are those of a short one
+        start, middle, end = _unit_band(lam)
+        ab = np.empty((6, L + 4))
+        ab[:, :_EDGE], ab[:, _EDGE : L + 4 - _EDGE], ab[:, L + 4 - _EDGE :] = start, middle[:, None], end
+    else:
+        ab = _band(L, lam, w)
+    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
+    factor.setflags(write=False)
+    return factor
+
+
+_EDGE = 10  # columns at either end of the band that see the end of the data (5 coefficients + 5 taps)
+
+
+def _band(L: int, lam: float, w: FloatArray) -> FloatArray:
+    """B^T W B + lam G (L + 4 coefficients) in upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j."""
     v0, _, _, E = _stencils()
-    ab = np.zeros((6, L + 4))  # upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j
+    ab = np.zeros((6, L + 4))
     for a in range(6):
         for b_ in range(a, 6):
             ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
     for a in range(5):
         for b_ in range(a, 5):
             ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * w
-    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
-    factor.setflags(write=False)
-    return factor
+    return ab
+
+
+@lru_cache(maxsize=8)
+def _unit_band(lam: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The unit-weight band's first and last _EDGE columns and its constant middle column, taken from
+    the shortest band that has one (the same sums in the same order as in any longer band)."""
+    L = _EDGE + 7
+    ab = _band(L, lam, np.ones(L))
+    return ab[:, :_EDGE].copy(), ab[:, _EDGE].copy(), ab[:, L + 4 - _EDGE :].copy()
 
 
 def clear_caches() -> None:
     """Forget cached spline factorisations (benchmarks measure cold runs with it)."""
     _banded_factor.cache_clear()
+    _unit_band.cache_clear()

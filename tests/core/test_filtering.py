@@ -8,14 +8,19 @@ import numpy as np
 import pytest
 from scipy.integrate import cumulative_simpson
 from scipy.interpolate import BSpline
+from scipy.linalg import cholesky_banded
 
 from core.errors import ParameterError
 from core.filtering import (
     FilterSpec,
     Method,
+    _band,
+    _banded_factor,
     _fit_spline,
+    _lam,
     _penalty_product,
     _stencils,
+    clear_caches,
     lowpass,
     smooth_derivatives,
     spline_p,
@@ -427,3 +432,14 @@ def test_butterworth_drops_segments_shorter_than_its_padding() -> None:
     assert np.isnan(y[10:22]).all() and np.isfinite(y[60:190]).all()
     assert not valid_mask(x, bw)[10:22].any() and valid_mask(x, bw)[60:190].all()
     assert np.isfinite(lowpass(x, 100.0, FilterSpec())[10:22]).all()  # the spline keeps it
+
+
+def test_unit_weight_band_from_its_ends_equals_the_assembled_one() -> None:
+    """The unit-weight band built from a short band's end and middle columns is the assembled one, bit
+    for bit (the same sums in the same order), and so is its factor."""
+    for fc_over_fs in (0.03, 0.06, 0.2):
+        lam = _lam(fc_over_fs)
+        for n in (17, 18, 40, 219, 1001):
+            clear_caches()
+            ab = _banded_factor(n, lam, np.packbits(np.ones(n, dtype=bool)).tobytes())
+            np.testing.assert_array_equal(ab, cholesky_banded(_band(n, lam, np.ones(n)), check_finite=False))
