@@ -197,6 +197,11 @@ def mean_sd(curves: np.ndarray, *, ddof: int = 1) -> tuple[np.ndarray, np.ndarra
     if c.ndim < 2:
         raise ParameterError("curves", f"must be (n_cycles, n_points, ...), got shape {c.shape}")
     ok = np.isfinite(c)
+    n = c.shape[0]
+    if n and ok.all():  # every value finite: the same sums without the masks
+        mean = c.sum(axis=0) / n
+        var = ((c - mean) ** 2).sum(axis=0) / max(n - ddof, 1)
+        return mean, np.sqrt(var) if n > ddof else np.full(mean.shape, np.nan)
     count = ok.sum(axis=0)
     total = np.where(ok, c, 0.0).sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
