@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -29,7 +30,7 @@ from core import cycles as cyc
 from core.errors import NoForcePlatesError, ParameterError
 from core.filtering import FilterSpec, lowpass, smooth_derivatives
 from core.forceplates import assign_plates, foot_wrenches
-from core.frames import SegmentPoses, segment_poses
+from core.frames import SegmentPoses, cross, segment_poses
 from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
 from core.rnea import joint_moments, joint_powers, joint_reaction_forces, joint_torques, rnea, root_residual
@@ -60,6 +61,7 @@ CONVENTIONS = {
 PIG_PLANE_SIGN = (1.0, 1.0, -1.0)
 
 
+@lru_cache(maxsize=1)
 def _version() -> str:
     try:
         from importlib.metadata import version
@@ -267,38 +269,58 @@ def _check_mass(subject: Subject) -> float:
 # --------------------------------------------------------------------------- stages
 
 
-def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
-    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
-    jc = poses.joint_centres
-    out = {}
-    for side in SIDES:
-        for joint, parent in (("hip", "pelvis"), ("knee", f"{side}_thigh"), ("ankle", f"{side}_shank")):
-            pose = poses.poses[parent]
-            rel = jc[f"{side}_{joint}"] - pose.origin
-            out[f"{side}_{joint}"] = np.einsum("nji,nj->ni", pose.rotation, rel)
-    return out
+_PARENTS = (("hip", "pelvis"), ("knee", "thigh"), ("ankle", "shank"))
 
 
-def _segment_lengths(poses: SegmentPoses) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """Constant joint offsets in the parent frame (median over frames) and segment lengths."""
+def _local_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
+    """Joint centres (and the toe point) in their parent frames per frame: name -> (n, 3) m.
+
+    Names "{side}_hip", "{side}_knee", "{side}_ankle" (joint origins) and "{side}_toe" (the
+    foot's distal point in the foot frame)."""
     jc = poses.joint_centres
-    offsets: dict[str, np.ndarray] = {}
-    lengths: dict[str, float] = {}
+    out: dict[str, np.ndarray] = {}
 
     def local(parent: str, point: np.ndarray) -> np.ndarray:
-        return np.nanmedian(local_series(parent, point), axis=0)
-
-    def local_series(parent: str, point: np.ndarray) -> np.ndarray:
         pose = poses.poses[parent]
         return np.einsum("nji,nj->ni", pose.rotation, point - pose.origin)
 
     for side in SIDES:
-        offsets[f"{side}_hip"] = local("pelvis", jc[f"{side}_hip"])
-        offsets[f"{side}_knee"] = local(f"{side}_thigh", jc[f"{side}_knee"])
-        offsets[f"{side}_ankle"] = local(f"{side}_shank", jc[f"{side}_ankle"])
+        for joint, parent in _PARENTS:
+            out[f"{side}_{joint}"] = local(parent if parent == "pelvis" else f"{side}_{parent}",
+                                           jc[f"{side}_{joint}"])
+        out[f"{side}_toe"] = local(f"{side}_foot", poses.distal_points[f"{side}_foot"])
+    return out
+
+
+def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
+    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
+    return {k: v for k, v in _local_series(poses).items() if not k.endswith("_toe")}
+
+
+def _nanmedian0(x: np.ndarray) -> np.ndarray:
+    """np.nanmedian(x, axis=0) of a (n, k) array (same values, NaN for an all-NaN column, no warning)."""
+    if x.shape[0] == 0:
+        return np.full(x.shape[1], np.nan)
+    s = np.sort(x, axis=0)  # NaN sorts last
+    count = np.count_nonzero(~np.isnan(x), axis=0)
+    cols = np.arange(x.shape[1])
+    lo, hi = np.maximum((count - 1) // 2, 0), count // 2
+    return np.where(count > 0, (s[lo, cols] + s[hi, cols]) / 2.0, np.nan)
+
+
+def _segment_lengths(
+    poses: SegmentPoses, series: Mapping[str, np.ndarray] | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Constant joint offsets in the parent frame (median over frames) and segment lengths.
+
+    series: :func:`_local_series` of ``poses`` when already computed."""
+    local = dict(series) if series is not None else _local_series(poses)
+    medians = _nanmedian0(np.concatenate(list(local.values()), axis=1))  # one sort for every series
+    offsets = {k: medians[3 * i : 3 * i + 3].copy() for i, k in enumerate(local)}
+    lengths: dict[str, float] = {}
+    for side in SIDES:
         lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
         lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
-        offsets[f"{side}_toe"] = local(f"{side}_foot", poses.distal_points[f"{side}_foot"])
         lengths[f"{side}_foot"] = float(np.linalg.norm(offsets[f"{side}_toe"]))
     if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
         bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
@@ -362,7 +384,7 @@ def _foot_attachment(
         force = np.nan_to_num(load.force)
         cop = load.cop
         arm = np.where(np.isfinite(cop), cop - pose.origin, 0.0)
-        moment = np.cross(arm, force) + np.nan_to_num(load.free_moment)
+        moment = cross(arm, force) + np.nan_to_num(load.free_moment)
         rt = np.swapaxes(pose.rotation, 1, 2)
         f_local = np.einsum("nij,nj->ni", rt, force)
         m_local = np.einsum("nij,nj->ni", rt, moment)
@@ -425,7 +447,8 @@ def analyze(
         trial, source=options.frames, label_map=dict(options.label_map or {}) or None, static=static,
         subject=subj,
     )
-    offsets, lengths = _segment_lengths(poses)
+    local = _local_series(poses)
+    offsets, lengths = _segment_lengths(poses, local)
 
     assignment = assign_plates(trial, override=dict(options.plates) if options.plates else None)
     loads = foot_wrenches(trial, assignment)
@@ -435,14 +458,22 @@ def analyze(
 
     n = trial.n_frames
     q_raw = chain_coordinates(poses)
-    q, qd, qdd = _derivatives(q_raw, trial.rate_hz, options)
-    feet = _foot_attachment(poses, loads, n)
     # Measured joint centres move in their parent frames (soft tissue, joint-centre estimates):
     # the chain follows them, so lever arms from the ground reaction to each joint are the measured ones.
-    offset_motion = {
-        joint: _derivatives(series, trial.rate_hz, options)
-        for joint, series in joint_offset_series(poses).items()
-    }
+    # One filter call for q and every joint's series (each column is filtered on its own; columns
+    # sharing a NaN pattern share one spline factorisation).
+    moving = [k for k in local if not k.endswith("_toe")]
+    n_q = q_raw.shape[1]
+    xs, xd, xdd = _derivatives(np.concatenate([q_raw, *(local[k] for k in moving)], axis=1),
+                               trial.rate_hz, options)
+
+    def cols(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.ascontiguousarray(xs[:, lo:hi]), np.ascontiguousarray(xd[:, lo:hi]), \
+            np.ascontiguousarray(xdd[:, lo:hi])
+
+    q, qd, qdd = cols(0, n_q)
+    offset_motion = {joint: cols(n_q + 3 * i, n_q + 3 * i + 3) for i, joint in enumerate(moving)}
+    feet = _foot_attachment(poses, loads, n)
 
     time_s = trial.time_s
     base_valid: dict[str, np.ndarray] = {}
@@ -681,12 +712,32 @@ def _cycles(
     valid: np.ndarray,
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
     t = state.time_s
-    out: list[dict[str, Any]] = []
     groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
-    for c in cyc.split_cycles(state.events, side):
+    # every curve side by side in one (n, k) matrix: one resampling and one mean/SD per cycle set
+    layout: list[tuple[str, str, int, int, tuple[int, ...]]] = []  # key, joint, columns, shape
+    blocks = []
+    col = 0
+    for key, group in groups.items():
+        for j, v in group.items():
+            a = np.asarray(v, dtype=float)
+            flat = a.reshape(a.shape[0], -1)
+            layout.append((key, j, col, col + flat.shape[1], a.shape[1:]))
+            blocks.append(flat)
+            col += flat.shape[1]
+    curves = np.concatenate(blocks, axis=1)
+
+    def split(mat: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+        out: dict[str, dict[str, np.ndarray]] = {key: {} for key in groups}
+        for key, j, lo, hi, shape in layout:
+            out[key][j] = mat[:, lo:hi].reshape((mat.shape[0], *shape))
+        return out
+
+    out: list[dict[str, Any]] = []
+    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= t[0] and c.end_s <= t[-1]]
+    resampled = list(cyc.resample_cycles(t, curves, np.array([c.start_s for c in inside_t]),
+                                         np.array([c.end_s for c in inside_t]))) if inside_t else []
+    for c, mat in zip(inside_t, resampled, strict=True):
         t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
-        if t0 < t[0] or t1 > t[-1]:
-            continue
         # the closing strike belongs to the next cycle: validity is judged on [t0, t1)
         inside = (t >= t0) & (t < t1)
         entry: dict[str, Any] = {
@@ -695,8 +746,7 @@ def _cycles(
             "foot_off_pct": None if off is None else float(off),
             "valid": bool(np.all(valid[inside])),
         }
-        for key, group in groups.items():
-            entry[key] = {j: cyc.resample_cycle(t, v, t0, t1) for j, v in group.items()}
+        entry.update(split(mat))
         out.append(entry)
     n_valid = sum(1 for c in out if c["valid"])
     mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
@@ -704,15 +754,19 @@ def _cycles(
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
     mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
     sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
-    for key, group in groups.items():
-        mean[key], sd[key] = {}, {}
-        # kinetics average only the cycles whose every frame had a valid moment
-        use = out if key == "angles_deg" else [c for c in out if c["valid"]]
-        for j in group:
-            shape = np.shape(out[0][key][j]) if out else (101,)
-            stack = np.array([c[key][j] for c in use]) if use else np.full((1, *shape), np.nan)
-            m, s = cyc.mean_sd(stack)
-            mean[key][j], sd[key][j] = m, s
+    # kinetics average only the cycles whose every frame had a valid moment
+    stats = {}
+    for use_all in (True, False):
+        use = [m for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
+        if use:
+            stats[use_all] = tuple(split(x) for x in cyc.mean_sd(np.stack(use)))
+        else:  # no cycle: NaN curves, shaped as the cycles' curves (101 points if there is none)
+            nan = np.full((101, curves.shape[1]), np.nan)
+            stats[use_all] = (split(nan), split(nan)) if out else (
+                {key: {j: np.full(101, np.nan) for j in group} for key, group in groups.items()},) * 2
+    for key in groups:
+        m_sd = stats[key == "angles_deg"]
+        mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
     return out, mean, sd
 
 

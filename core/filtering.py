@@ -50,7 +50,6 @@ from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.linalg import cho_solve_banded, cholesky_banded
@@ -206,8 +205,8 @@ def _segments(finite: NDArray[np.bool_], spec: FilterSpec) -> list[tuple[int, in
     if idx.size == 0:
         return []
     breaks = np.flatnonzero(np.diff(idx) - 1 > spec.max_gap_frames)
-    starts = np.r_[idx[0], idx[breaks + 1]]
-    stops = np.r_[idx[breaks], idx[-1]] + 1
+    starts = np.concatenate((idx[:1], idx[breaks + 1]))
+    stops = np.concatenate((idx[breaks], idx[-1:])) + 1
     min_len = _butterworth_padlen(spec.butterworth_order) + 1 if spec.method == "butterworth" else 0
     out = []
     for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
@@ -245,13 +244,19 @@ def _run(
     n = shape[0]
     y = a.reshape(n, int(np.prod(shape[1:], dtype=np.int64)))
     finite = np.isfinite(y)
-    out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
     T = 1.0 / float(rate_hz)
-    for cols in _group_columns(finite).values():
+    groups = list(_group_columns(finite).values())
+    pieces = []
+    for cols in groups:
         pattern = finite[:, cols[0]]
         sel: slice | list[int] = slice(None) if len(cols) == y.shape[1] else cols  # views when possible
         for lo, hi in _segments(pattern, spec):
-            res = _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)
+            pieces.append((lo, hi, sel, _process(y[lo:hi, sel], pattern[lo:hi], T, spec, derivatives)))
+    if len(pieces) == 1 and pieces[0][:2] == (0, n) and pieces[0][2] == slice(None):
+        out = pieces[0][3]  # one NaN pattern, one segment over every sample: the results as they are
+    else:
+        out = [np.full(y.shape, np.nan) for _ in range(3 if derivatives else 1)]
+        for lo, hi, sel, res in pieces:
             for o, r in zip(out, res, strict=True):
                 o[lo:hi, sel] = r
     full = [o.reshape(shape) for o in out]
@@ -310,14 +315,17 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     h = max((L - 1) / 2.0, 1.0)
     u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
     V = np.stack([np.ones(L), u, u * u], axis=1)
-    Vw = V[w]
+    all_valid = bool(w.all())
+    Vw = V if all_valid else V[w]
     # einsum, not BLAS matmul: these skinny products are tiny, and threaded BLAS contends on small hosts
-    rhs = np.einsum("li,lk->ik", Vw, y if w.all() else y[w])
+    rhs = np.einsum("li,lk->ik", Vw, y if all_valid else y[w])
     coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # (3, k); u in [-1, 1]: well conditioned
     q = np.einsum("li,ik->lk", V, coef)
-    qd = (coef[1] + 2.0 * coef[2] * u[:, None]) / (h * T)
-    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)
-    return [q, qd, np.array(qdd)], y - q
+    qd = np.multiply(2.0 * coef[2], u[:, None])
+    qd += coef[1]
+    qd /= h * T  # (coef[1] + 2 coef[2] u) / (h T), in place
+    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)  # constant: a read-only view
+    return [q, qd, qdd], y - q
 
 
 def _butterworth(y: FloatArray, fc_over_fs: float, order: int) -> FloatArray:
@@ -361,39 +369,61 @@ def _smoothing_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
 ) -> list[FloatArray]:
     q, c = _fit_spline(y, w, T, fc_over_fs)
-    L = y.shape[0]
     v0, v1, v2, _ = _stencils()
-    if not derivatives:
-        return [q[0] + _collocation(L, v0) @ c]
-    s = (_collocation(L, np.concatenate([v0, v1 / T, v2 / T**2])) @ c).reshape(3, L, -1)
-    return [q[k] + s[k] for k in range(3)]
+    out = []
+    for k, v in enumerate((v0, v1 / T, v2 / T**2) if derivatives else (v0,)):
+        s = _collocate(c, v)
+        s += q[k]  # = q[k] + s, in place (fewer large temporaries)
+        out.append(s)
+    return out
 
 
 def _fit_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, *, detrend: bool = True
 ) -> tuple[list[FloatArray], FloatArray]:
     """Quadratic trend [q, q', q''] and B-spline coefficients c (L + 4, k) on knots arange(-5, L + 5)."""
-    L = y.shape[0]
     v0, _, _, _ = _stencils()
     lam = _lam(fc_over_fs)
-    wf = w.astype(np.float64)
+    all_valid = bool(w.all())
     if detrend:
         q, r = _detrend(y, w, T)
     else:  # only for tests of the raw solve
         q, r = [np.zeros_like(y)] * 3, y
-    yw = np.where(w[:, None], r, 0.0)
-    B = _collocation(L, v0)
-    rhs = B.T @ yw
-    factor = (_banded_factor(L, lam, np.packbits(w).tobytes()), False)
+    yw = r if all_valid else np.where(w[:, None], r, 0.0)
+    rhs = _collocate_t(yw, v0)
+    factor = (_banded_factor(y.shape[0], lam, np.packbits(w).tobytes()), False)
     c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
     if lam > _REFINE_LAM:
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
         # costs ~lam*eps relative. Refine with residuals whose penalty part keeps its digits (see
         # _penalty_product); each step gains the factor's lam*eps again.
+        wf = w.astype(np.float64)[:, None]
         for _ in range(1 if lam < 1e9 else 2):  # error after k steps ~ (lam * 1e-15)^(k+1)
-            res = rhs - B.T @ (wf[:, None] * (B @ c)) - lam * _penalty_product(c)
+            bc = _collocate(c, v0) if all_valid else wf * _collocate(c, v0)  # W B c (W = 1: B c)
+            res = rhs - _collocate_t(bc, v0) - lam * _penalty_product(c)
             c = c + cho_solve_banded(factor, res, check_finite=False)
     return q, c
+
+
+def _collocate(c: FloatArray, v: FloatArray) -> FloatArray:
+    """B c: the spline (or, with a derivative stencil, its derivative) at the L samples, (L, k),
+    from the L + 4 coefficients c (L + 4, k); row k is sum_a v[a] c[k + a] (5-tap stencil v)."""
+    L = c.shape[0] - 4
+    out = v[0] * c[0:L]
+    tmp = np.empty_like(out)
+    for a in range(1, 5):
+        out += np.multiply(v[a], c[a : a + L], out=tmp)
+    return out
+
+
+def _collocate_t(y: FloatArray, v: FloatArray) -> FloatArray:
+    """B^T y, (L + 4, k), for samples y (L, k): the transpose of :func:`_collocate`."""
+    L = y.shape[0]
+    out = np.zeros((L + 4, *y.shape[1:]))
+    tmp = np.empty_like(y)
+    for a in range(4, -1, -1):
+        out[a : a + L] += np.multiply(v[a], y, out=tmp)
+    return out
 
 
 def _penalty_product(c: FloatArray) -> FloatArray:
@@ -407,9 +437,10 @@ def _penalty_product(c: FloatArray) -> FloatArray:
     nz = z.shape[0]
     n_int = nz - 2  # knot intervals [k, k+1], k = 0..L-2
     m = np.zeros_like(z)
+    tmp = np.empty_like(z[:n_int])
     for j in range(3):
         for i in range(3):
-            m[j : j + n_int] += _E2[j, i] * z[i : i + n_int]
+            m[j : j + n_int] += np.multiply(_E2[j, i], z[i : i + n_int], out=tmp)
     # D3^T m = -(third differences of m zero-padded by 3 on both ends), successive again
     return -np.diff(np.pad(m, ((3, 3), (0, 0))), n=3, axis=0)
 
@@ -419,35 +450,44 @@ def _banded_factor(L: int, lam: float, w_bits: bytes) -> FloatArray:
     """Cholesky factor (upper banded) of B^T W B + lam G; cached: every column, every call of one
     analysis with the same length, weights and cutoff shares it. Read-only."""
     w = np.unpackbits(np.frombuffer(w_bits, dtype=np.uint8), count=L).astype(np.float64)
+    if L >= _EDGE + 7 and w.all():
+        # unit weights: the band is constant away from the ends; its columns are those of a short one
+        start, middle, end = _unit_band(lam)
+        ab = np.empty((6, L + 4))
+        ab[:, :_EDGE], ab[:, _EDGE : L + 4 - _EDGE], ab[:, L + 4 - _EDGE :] = start, middle[:, None], end
+    else:
+        ab = _band(L, lam, w)
+    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
+    factor.setflags(write=False)
+    return factor
+
+
+_EDGE = 10  # columns at either end of the band that see the end of the data (5 coefficients + 5 taps)
+
+
+def _band(L: int, lam: float, w: FloatArray) -> FloatArray:
+    """B^T W B + lam G (L + 4 coefficients) in upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j."""
     v0, _, _, E = _stencils()
-    ab = np.zeros((6, L + 4))  # upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j
+    ab = np.zeros((6, L + 4))
     for a in range(6):
         for b_ in range(a, 6):
             ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
     for a in range(5):
         for b_ in range(a, 5):
             ab[5 - (b_ - a), b_ : b_ + L] += v0[a] * v0[b_] * w
-    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
-    factor.setflags(write=False)
-    return factor
+    return ab
 
 
-def _collocation(L: int, v: FloatArray) -> sp.csr_matrix:
-    """Rows s(k), k = 0..L-1, from the L + 4 coefficients: 5-tap stencil(s) v (stacked blocks of 5)."""
-    return _collocation_cached(L, np.ascontiguousarray(v, dtype=np.float64).tobytes())
-
-
-@lru_cache(maxsize=64)
-def _collocation_cached(L: int, v_bytes: bytes) -> sp.csr_matrix:
-    v = np.frombuffer(v_bytes, dtype=np.float64)
-    blocks = [
-        sp.diags([np.full(L, vv) for vv in v[i : i + 5]], offsets=range(5), shape=(L, L + 4))
-        for i in range(0, v.size, 5)
-    ]
-    return sp.csr_matrix(sp.vstack(blocks) if len(blocks) > 1 else blocks[0])
+@lru_cache(maxsize=8)
+def _unit_band(lam: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The unit-weight band's first and last _EDGE columns and its constant middle column, taken from
+    the shortest band that has one (the same sums in the same order as in any longer band)."""
+    L = _EDGE + 7
+    ab = _band(L, lam, np.ones(L))
+    return ab[:, :_EDGE].copy(), ab[:, _EDGE].copy(), ab[:, L + 4 - _EDGE :].copy()
 
 
 def clear_caches() -> None:
     """Forget cached spline factorisations (benchmarks measure cold runs with it)."""
     _banded_factor.cache_clear()
-    _collocation_cached.cache_clear()
+    _unit_band.cache_clear()

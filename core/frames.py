@@ -74,34 +74,98 @@ class SegmentPoses:
 
 
 def orthonormalise(axes: np.ndarray) -> np.ndarray:
-    """Nearest proper rotation (polar decomposition by SVD) to each (3, 3) of (n, 3, 3) axes.
+    """Nearest proper rotation (the orthogonal polar factor) to each (3, 3) of (n, 3, 3) axes.
 
     Columns are the (approximate) axes. Frames with non-finite input, or whose input is
-    left-handed or degenerate, come back NaN.
+    left-handed or degenerate, come back NaN. Computed by Newton's iteration for the polar
+    factor (:func:`_polar`), which agrees with the SVD's U·Vᵀ to rounding.
     """
     a = np.asarray(axes, dtype=float)
-    out = np.full(a.shape, np.nan)
-    ok = np.all(np.isfinite(a), axis=(1, 2))
-    if ok.any():
-        det = np.linalg.det(a[ok])
-        u, _, vt = np.linalg.svd(a[ok])
-        r = u @ vt
-        good = det > 1e-12 * np.max(np.abs(a[ok]), axis=(1, 2)) ** 3
-        r[~good] = np.nan
-        out[ok] = r
-    return out
+    n = a.shape[0]
+    x = np.ascontiguousarray(a.reshape(n, 9).T)  # (9, n): entry-major, each entry contiguous
+    out = np.full((9, n), np.nan)
+    with np.errstate(invalid="ignore", over="ignore"):
+        det, cof = _det_cof(x)
+        good = np.isfinite(x).all(axis=0) & (det > 1e-12 * np.max(np.abs(x), axis=0) ** 3)
+    if good.all():
+        out = _polar(x, det, cof)
+    elif good.any():
+        out[:, good] = _polar(x[:, good], det[good], cof[:, good])
+    return out.T.reshape(a.shape)
+
+
+# flat (row-major) 3x3 indices: cof[i, j] = r[i+1, j+1] r[i+2, j+2] - r[i+2, j+1] r[i+1, j+2] (mod 3)
+_COF = np.array([[3 * ((i + di) % 3) + (j + dj) % 3 for i in range(3) for j in range(3)]
+                 for di, dj in ((1, 1), (2, 2), (2, 1), (1, 2))]).ravel()
+_POLAR_STEP_TOL = 1e-8  # a Newton step this small leaves an error ~ step²/2, below rounding
+_POLAR_MAX_ITER = 30
+
+
+def _det_cof(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Determinants (m,) and cofactor matrices (9, m) of 3x3 matrices r (9, m), entries row-major."""
+    t = r[_COF].reshape(4, 9, r.shape[1])
+    cof = t[0] * t[1] - t[2] * t[3]
+    det = r[0] * cof[0] + r[3] * cof[3] + r[6] * cof[6]
+    return det, cof
+
+
+def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
+    """Orthogonal polar factors (9, m) of 3x3 matrices x (9, m) (entries row-major) with positive
+    determinant; det (m,) and cof (9, m) are x's (:func:`_det_cof`).
+
+    Newton's iteration with determinant scaling (Higham 1986): X <- (γX + X⁻ᵀ/γ)/2,
+    γ = det(X)^(-1/3), X⁻ᵀ = cof(X)/det(X); quadratic convergence, each frame stops on its own
+    once its step is below _POLAR_STEP_TOL (so a frame's result does not depend on the others).
+    Frames that do not converge fall back to the SVD.
+    """
+    r = np.array(x, dtype=float)
+    idx = np.arange(r.shape[1])
+    cur = x
+    for it in range(_POLAR_MAX_ITER):
+        if it:
+            det, cof = _det_cof(cur)
+        g = np.cbrt(det)
+        new = 0.5 * (cur / g + cof * (g / det))
+        moving = np.max(np.abs(new - cur), axis=0) >= _POLAR_STEP_TOL
+        r[:, idx] = new
+        if not moving.all():
+            idx, new = idx[moving], new[:, moving]
+        if not idx.size:
+            break
+        cur = new
+    if idx.size:
+        u, _, vt = np.linalg.svd(x[:, idx].T.reshape(-1, 3, 3))
+        r[:, idx] = (u @ vt).reshape(-1, 9).T
+    return r
 
 
 def frame_from_z_y(z: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(n, 3, 3) right-handed frame with z exactly along ``z`` and y in the (z, y) plane."""
     ez = _unit(z)
-    ex = _unit(np.cross(y, ez))
-    ey = np.cross(ez, ex)
-    return np.stack([ex, ey, ez], axis=2)
+    ex = _unit(cross(y, ez))
+    r = np.empty((*ex.shape, 3))
+    r[..., 0], r[..., 1], r[..., 2] = ex, cross(ez, ex), ez
+    return r
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of (..., 3) arrays (broadcast): np.cross's values without its axis handling."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def norm(v: np.ndarray) -> np.ndarray:
+    """|v| of (..., 3) vectors, shape (..., 1): np.linalg.norm(v, axis=-1, keepdims=True)'s values."""
+    x, y, z = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = norm(v)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, v / n, np.nan)
 
@@ -141,18 +205,26 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     missing = file_points_missing(trial)
     if missing:
         raise MissingMarkersError(missing)
+    return _poses_from_file(trial)
+
+
+def _poses_from_file(trial: Trial) -> SegmentPoses:
+    """:func:`poses_from_file` once the points are known to be present."""
     sp = trial.segment_points
-    poses: dict[str, Pose] = {}
-    for seg, code in _PIG_SEGMENTS.items():
+    n = np.shape(sp["PELO"])[0]
+    axes = np.empty((len(_PIG_SEGMENTS), n, 3, 3))
+    origins = {}
+    for k, (seg, code) in enumerate(_PIG_SEGMENTS.items()):
         o = sp[code + "O"]
-        axes = np.stack([sp[code + "A"] - o, sp[code + "L"] - o, sp[code + "P"] - o], axis=2)
+        for j, point in enumerate("PLA" if seg.endswith("foot") else "ALP"):
+            axes[k, :, :, j] = sp[code + point] - o
         if seg.endswith("foot"):
-            axes = np.stack([-axes[:, :, 2], axes[:, :, 1], axes[:, :, 0]], axis=2)
+            axes[k, :, :, 0] *= -1.0  # our x = -z_PiG, y = y_PiG, z = x_PiG
         # our origins: thigh at the hip centre (FEP), shank at the knee (FEO), foot at the ankle (TIO)
         origin_label = {"FE": "FEP", "TI": "FEO", "FO": "TIO"}.get(code[1:])
-        if origin_label:
-            o = sp[code[0] + origin_label]
-        poses[seg] = Pose(origin=np.array(o, dtype=float), rotation=orthonormalise(axes))
+        origins[seg] = np.array(sp[code[0] + origin_label] if origin_label else o, dtype=float)
+    rotations = orthonormalise(axes.reshape(-1, 3, 3)).reshape(axes.shape)  # one call for every segment
+    poses = {seg: Pose(origin=origins[seg], rotation=rotations[k]) for k, seg in enumerate(_PIG_SEGMENTS)}
     centres = {}
     distal = {}
     for side, s in (("left", "L"), ("right", "R")):
@@ -166,7 +238,9 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     for side, s in (("left", "L"), ("right", "R")):
         if trial.markers.has(s + "ANK"):
             torsion[side] = ankle_axis_torsion(poses[f"{side}_shank"], trial.markers.get(s + "ANK"), side)
-    return SegmentPoses(poses, centres, distal, "file", {}, _valid(poses, trial.n_frames), torsion)
+    valid = np.isfinite(rotations).all(axis=(0, 2, 3))
+    valid &= np.isfinite(np.stack(list(origins.values()))).all(axis=(0, 2))
+    return SegmentPoses(poses, centres, distal, "file", {}, valid, torsion)
 
 
 def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> float:
@@ -180,13 +254,6 @@ def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> floa
     tau = np.arctan2(-a, b) if side == "left" else np.arctan2(a, -b)
     tau = tau[np.isfinite(tau)]
     return float(np.median(tau)) if tau.size else 0.0
-
-
-def _valid(poses: Mapping[str, Pose], n: int) -> np.ndarray:
-    ok = np.ones(n, dtype=bool)
-    for p in poses.values():
-        ok &= np.all(np.isfinite(p.origin), axis=1) & np.all(np.isfinite(p.rotation), axis=(1, 2))
-    return ok
 
 
 # --- entry point --------------------------------------------------------------------------------
@@ -213,10 +280,12 @@ def segment_poses(
     """
     if source not in ("auto", "file", "markers"):
         raise ParameterError("source", f"must be 'auto', 'file' or 'markers', not {source!r}")
-    if source == "file" or (source == "auto" and not file_points_missing(trial)):
-        if source == "file" and file_points_missing(trial):
-            raise MissingMarkersError(file_points_missing(trial))
-        return poses_from_file(trial)
+    if source in ("auto", "file"):
+        missing = file_points_missing(trial)
+        if not missing:
+            return _poses_from_file(trial)
+        if source == "file":
+            raise MissingMarkersError(missing)
     from core.markersets import poses_from_markers
 
     return poses_from_markers(trial, label_map=label_map, static=static, subject=subject,
@@ -224,6 +293,6 @@ def segment_poses(
 
 
 __all__ = [
-    "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "frame_from_z_y", "orthonormalise",
-    "poses_from_file", "segment_poses",
+    "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "cross", "frame_from_z_y", "norm",
+    "orthonormalise", "poses_from_file", "segment_poses",
 ]

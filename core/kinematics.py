@@ -81,17 +81,27 @@ def cardan_yxz(rotation: np.ndarray) -> np.ndarray:
 
 def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray) -> np.ndarray:
     """Eq. 1: ``R_IJ = R_GI^T R_GJ``; both (n, 3, 3) segment-in-lab rotations -> (n, 3, 3)."""
-    return np.einsum("nki,nkj->nij", r_gi, r_gj)
+    return np.matmul(np.swapaxes(r_gi, -1, -2), r_gj)
 
 
 def unwrap_nan(angles: np.ndarray) -> np.ndarray:
     """Unwrap (n, k) rad along frames, skipping NaN frames (continuity across gaps)."""
-    a = np.array(angles, dtype=float, copy=True)
-    for k in range(a.shape[1]):
-        ok = np.isfinite(a[:, k])
-        if ok.any():
-            a[ok, k] = np.unwrap(a[ok, k])
-    return a
+    a = np.asarray(angles, dtype=float)
+    finite = np.isfinite(a)
+    if not finite.all():
+        # Every NaN takes the last valid value before it (the first valid one before the first): the
+        # steps inside a gap are 0 and add nothing, the step across a gap is the one between the valid
+        # samples on either side, so unwrapping every column gives the unwrap of its valid samples.
+        rows = np.arange(a.shape[0])[:, None]
+        a = np.take_along_axis(a, np.maximum.accumulate(
+            np.where(finite, rows, np.argmax(finite, axis=0)), axis=0), axis=0)
+    out = np.array(a, copy=True)
+    # np.unwrap changes nothing in a column whose every step is below π: unwrap only the others
+    jumps = ~(np.abs(np.diff(a, axis=0)) < np.pi).all(axis=0)
+    if jumps.any():
+        out[:, jumps] = np.unwrap(a[:, jumps], axis=0)
+    out[~finite] = np.nan
+    return out
 
 
 def _rotation_of(poses: object, name: str) -> np.ndarray:
@@ -111,18 +121,22 @@ def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np
     itself. Off for the dynamics (the chain's ankle joint sits in the shank frame), on for the
     clinical report.
     """
-    out = {"upper_body": unwrap_nan(cardan_yxz(_rotation_of(poses, "pelvis")))}
     table = getattr(poses, "poses", poses)
     torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
+    names = ["upper_body"]
+    rotations = [_rotation_of(poses, "pelvis")]
     for joint, prox, dist in JOINTS:
         if prox in table and dist in table:  # type: ignore[operator]
             r_prox = _rotation_of(poses, prox)
             side = joint.split("_")[0]
             if joint.endswith("ankle") and torsion.get(side):
                 r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
-            rel = relative_rotation(r_prox, _rotation_of(poses, dist))
-            out[joint] = unwrap_nan(cardan_yxz(rel))
-    return out
+            names.append(joint)
+            rotations.append(relative_rotation(r_prox, _rotation_of(poses, dist)))
+    # every joint's angles in one Cardan decomposition and one unwrap (both column by column)
+    angles = cardan_yxz(np.stack(rotations, axis=1))  # (n, joints, 3)
+    flat = unwrap_nan(angles.reshape(angles.shape[0], -1))
+    return {name: flat[:, 3 * i : 3 * i + 3] for i, name in enumerate(names)}
 
 
 def clinical_angles(chain_angles: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
