@@ -88,6 +88,51 @@ def _leg_params(offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia:
 
 
 @dataclass(frozen=True)
+class TreeParams:
+    """The seven segments and the six leg joints stacked for the RNEA's batched steps
+    (component-major, body order ``BODIES``).
+
+    mass (7, 1) kg; com (3, 7, 1) m; inertia (3, 7, 1) kg·m², the diagonals, when every tensor
+    is diagonal, else (3, 3, 7, 1); offset[k] for k = 0 hip, 1 knee, 2 ankle: (3, 2, 1) m
+    (left, right), None when zero on both sides. com_nz, offset_nz[k]: which components are
+    not zero (the products with a zero component are skipped: the same sum).
+    """
+
+    mass: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+    offset: tuple[np.ndarray | None, ...]
+    com_nz: tuple[bool, bool, bool]
+    offset_nz: tuple[tuple[bool, bool, bool], ...]
+
+
+def _tree_params(
+    body_dof: Mapping[str, int], offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray
+) -> TreeParams:
+    dofs = [body_dof[b] for b in BODIES]
+    full = np.moveaxis(inertia[dofs], 0, -1)[..., None]  # (3, 3, 7, 1)
+    diagonal = not np.any(full[~np.eye(3, dtype=bool)])
+    off: list[np.ndarray | None] = []
+    for k in range(3):
+        o = offsets[[6 + 3 * k, 15 + 3 * k]].T[:, :, None].copy()
+        off.append(o if np.any(o) else None)
+
+    def nonzero(v: np.ndarray | None) -> tuple[bool, bool, bool]:
+        x, y, z = (False, False, False) if v is None else (bool(np.any(v[k])) for k in range(3))
+        return x, y, z
+
+    c = com[dofs].T[:, :, None].copy()
+    return TreeParams(
+        mass=mass[dofs][:, None].copy(),
+        com=c,
+        inertia=np.einsum("ii...->i...", full).copy() if diagonal else full.copy(),
+        offset=tuple(off),
+        com_nz=nonzero(c),
+        offset_nz=tuple(nonzero(o) for o in off),
+    )
+
+
+@dataclass(frozen=True)
 class ChainModel:
     """The fixed description of the tree; build it with :func:`build_model`.
 
@@ -114,6 +159,7 @@ class ChainModel:
     body_index: Mapping[str, int]
     body_dof: Mapping[str, int]
     legs: LegParams = field(repr=False, compare=False)
+    tree: TreeParams = field(repr=False, compare=False)
     joints: tuple[str, ...] = JOINTS
     bodies: tuple[str, ...] = BODIES
     proximal: Mapping[str, str] = field(default_factory=lambda: MappingProxyType(dict(PROXIMAL)))
@@ -224,6 +270,7 @@ def build_model(
         body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
         body_dof=MappingProxyType(body_dof),
         legs=_leg_params(offsets_arr, mass, com, inertia),
+        tree=_tree_params(body_dof, offsets_arr, mass, com, inertia),
     )
 
 
@@ -251,17 +298,20 @@ class ChainData:
         self.n_frames = n
         self.nq = model.nq
         nb = len(model.bodies)
-        # Component-major stores: (3, n_bodies, n) vectors, (3, 3, n_bodies, n) rotations.
-        self.f_local = np.zeros((3, nb, n))
-        self.n_local = np.zeros((3, nb, n))
-        self.f_lab = np.zeros((3, nb, n))
-        self.n_lab = np.zeros((3, nb, n))
-        self.omega = np.zeros((3, nb, n))
-        self.domega = np.zeros((3, nb, n))
-        self.accel = np.zeros((3, nb, n))
-        self.rot = np.zeros((3, 3, nb, n))
+        # Component-major stores: (3, n_bodies, n) vectors, (3, 3, n_bodies, n) rotations, as
+        # views of two stacks that the RNEA fills in one operation per step: state[:, v] is
+        # ω, ω̇, v̇ (v = 0, 1, 2) and state[k, 3 + i] = rot[i, k] (the rows of the rotation);
+        # wrench[:, 0] / wrench[:, 1] the joint force / moment (local), wrench_lab the same, lab.
+        self.state = np.zeros((3, 6, nb, n))
+        self.wrench = np.zeros((3, 2, nb, n))
+        self.wrench_lab = np.zeros((3, 2, nb, n))
+        self.f_local, self.n_local = self.wrench[:, 0], self.wrench[:, 1]
+        self.f_lab, self.n_lab = self.wrench_lab[:, 0], self.wrench_lab[:, 1]
+        self.omega, self.domega, self.accel = self.state[:, 0], self.state[:, 1], self.state[:, 2]
+        self.rot = self.state[:, 3:6].swapaxes(0, 1)
         self.pos = np.zeros((3, nb, n))
         self.tau_cm = np.zeros((model.nq, n))
+        self.scratch: dict[tuple[str, tuple[int, ...]], np.ndarray] = {}  # the RNEA's temporaries
 
     @staticmethod
     def _fm(a: np.ndarray) -> np.ndarray:

@@ -1,15 +1,34 @@
-"""Recursive Newton-Euler inverse dynamics of the chain (the paper's appendix; Craig 1986, Luh,
-Walker & Paul 1980), vectorised over frames and over the two legs, looping over joints only.
+"""Recursive Newton-Euler inverse dynamics of the chain: the paper's RNEA (its appendix; Craig
+1986, Luh, Walker & Paul 1980), vectorised over frames, the two legs and the seven segments,
+looping over the joints only.
 
-Outward, for every dof i+1 with parent i (vectors resolved in the link's own frame):
-``ω_{i+1} = Rᵀω_i + q̇ ẑ``, ``ω̇_{i+1} = Rᵀω̇_i + Rᵀω_i × q̇ ẑ + q̈ ẑ`` (revolute; prismatic: ω, ω̇
-carried over), ``v̇_{i+1} = Rᵀ(ω̇_i × P + ω_i × (ω_i × P) + v̇_i)`` (+ ``2ω × ḋ ẑ + d̈ ẑ``
+The appendix's recursion, per dof i+1 with parent i (vectors resolved in the link's own frame,
+``ẑ`` the joint's own axis Y, X or Z, ``R = Rot(ẑ, q)``):
+outward ``ω_{i+1} = Rᵀω_i + q̇ ẑ``, ``ω̇_{i+1} = Rᵀω̇_i + Rᵀω_i × q̇ ẑ + q̈ ẑ`` (revolute; prismatic:
+ω, ω̇ carried over), ``v̇_{i+1} = Rᵀ(ω̇_i × P + ω_i × (ω_i × P) + v̇_i)`` (+ ``2ω × ḋ ẑ + d̈ ẑ``
 prismatic), ``v̇_c = ω̇ × P_c + ω × (ω × P_c) + v̇``, ``F = m v̇_c``, ``N = I_c ω̇ + ω × I_c ω``;
-gravity enters as the base acceleration ``v̇_0 = -g``.
-Inward: ``f_i = F_i + Σ_children R f_c - f_app``, ``n_i = N_i + P_c × F_i + Σ_children (R n_c +
-P × R f_c) - n_app``, ``τ = n·ẑ`` (revolute) or ``f·ẑ`` (prismatic). Here ẑ is the joint's own
-axis (Y, X or Z) and ``f_app``, ``n_app`` the applied external load on the link (the ground
-reaction), so Craig's ``f_{N+1} = -f_app`` (what the foot exerts on the ground).
+gravity enters as the base acceleration ``v̇_0 = -g``. Inward: ``f_i = F_i + Σ_children R f_c -
+f_app``, ``n_i = N_i + P_c × F_i + Σ_children (R n_c + P × R f_c) - n_app``, ``τ = n·ẑ``
+(revolute) or ``f·ẑ`` (prismatic). ``f_app``, ``n_app`` are the applied external load on the link
+(the ground reaction), so Craig's ``f_{N+1} = -f_app`` (what the foot exerts on the ground).
+
+How it is evaluated here (the same sums, grouped): every revolute triple of the chain (J4..J6,
+each hip, knee and ankle) is ``Rot(y, a) Rot(x, b) Rot(z, c)`` with its three joints at one
+point and its first two links massless, so the appendix's three steps through it compose
+exactly into one, with ``R = Rot(y, a) Rot(x, b) Rot(z, c)`` and, in the segment's frame,
+``u_y = Rᵀŷ`` (the proximal Y axis) and ``u_x = Rot(z, c)ᵀx̂`` (the floating X axis):
+
+- ``ω = Rᵀω_p + ω_r`` with ``ω_r = ȧ u_y + ḃ u_x + ċ ẑ``;
+- ``ω̇ = Rᵀω̇_p + (Rᵀω_p) × ω_r + ä u_y + b̈ u_x + c̈ ẑ + ȧḃ (u_y × u_x) + ċ (ȧ u_y + ḃ u_x) × ẑ``;
+- ``v̇ = Rᵀ(ω̇_p × P + ω_p × (ω_p × P) + v̇_p)``;
+- inward ``f_p += R f``, ``n_p += R n + P × R f``; the triple's three τ are the segment's ``n``
+  projected: ``(n·u_y, n·u_x, n·ẑ)``.
+
+J1..J3 (the base does not rotate) give ``v̇_ub = Rᵀ(d̈ - g)`` and τ = the upper body's joint
+force in the lab. The triple-local terms (``R``, ``ω_r``, the ``ω̇`` terms) are computed for all
+seven triples at once, the recursion proper is three steps for both legs, and the seven segment
+wrenches are one batch between the passes. ``core.rnea_appendix`` keeps the per-dof recursion
+as written in the appendix; the tests check that both agree to rounding (1e-12).
 
 ``f_i``, ``n_i`` are the force and moment the parent link exerts on link i at its origin: at a
 joint, what the proximal segment exerts on the distal one, i.e. the INTERNAL (net muscle)
@@ -18,14 +37,14 @@ moment. The external moment is its negative. See docs/dynamics.md.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Literal
 
 import numpy as np
 
 from core import spatial as sp
 from core.errors import ParameterError
-from core.model import SIDES, ChainData, ChainModel
+from core.model import SIDES, ChainData, ChainModel, TreeParams
 
 GRAVITY = (0.0, 0.0, -9.81)
 """Lab frame, m/s² (Z up)."""
@@ -33,6 +52,15 @@ GRAVITY = (0.0, 0.0, -9.81)
 Frame = Literal["distal", "proximal", "lab"]
 Convention = Literal["internal", "external"]
 Load = tuple[np.ndarray, np.ndarray]
+Arrays3 = tuple[np.ndarray, np.ndarray, np.ndarray]
+LabLoad = Arrays3
+Moving = dict[int, Arrays3]
+
+BLOCK = 4000
+"""Frames per block: each numpy call serves a whole block (its fixed cost is shared by many
+frames) and a block's working set stays in the CPU cache."""
+BUFSIZE = 1024
+"""numpy ufunc buffer size (elements) during :func:`rnea`, see there."""
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -46,20 +74,6 @@ def _frames_array(name: str, x: object, n: int, width: int) -> np.ndarray:
     if a.shape != (n, width):
         raise ParameterError(name, f"must have shape ({n}, {width}), got {a.shape}")
     return a
-
-
-def _body_wrench(
-    m: np.ndarray | float, c: np.ndarray, inertia: np.ndarray, w: np.ndarray, dw: np.ndarray, a: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """F = m v̇_c and N + P_c × F (moment about the link origin), component-major."""
-    acc_c = a + sp.cross(dw, c) + sp.cross(w, sp.cross(w, c))
-    force = m * acc_c
-    if inertia.ndim == dw.ndim:  # principal axes: the diagonal only
-        moment = inertia * dw + sp.cross(w, inertia * w) + sp.cross(c, force)
-    else:
-        i_w = sp.inertia_times(inertia, w)
-        moment = sp.inertia_times(inertia, dw) + sp.cross(w, i_w) + sp.cross(c, force)
-    return force, moment
 
 
 def external_load_local(
@@ -79,6 +93,36 @@ def external_load_local(
     return (np.einsum("nji,nj->ni", rotation, force), np.einsum("nji,nj->ni", rotation, m_lab))
 
 
+ALL = (True, True, True)
+
+
+def _add_cross(
+    out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray,
+    nz_a: tuple[bool, bool, bool] = ALL, nz_b: tuple[bool, bool, bool] = ALL,
+) -> None:
+    """out += a × b, component-major (3, *batch), broadcasting; tmp: scratch of out[0]'s shape.
+    nz_a, nz_b: the components that may be non-zero (products with a zero one are skipped)."""
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        if nz_a[j] and nz_b[k]:
+            out[i] += np.multiply(a[j], b[k], out=tmp)
+        if nz_a[k] and nz_b[j]:
+            out[i] -= np.multiply(a[k], b[j], out=tmp)
+
+
+def _dot(
+    a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray, nz_b: tuple[bool, bool, bool] = ALL
+) -> np.ndarray:
+    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`."""
+    ks = [k for k in range(3) if nz_b[k]]
+    if not ks:
+        out[...] = 0.0
+        return out
+    np.multiply(a[ks[0]], b[ks[0]], out=out)
+    for k in ks[1:]:
+        out += np.multiply(a[k], b[k], out=tmp)
+    return out
+
+
 # -------------------------------------------------------------------------------- RNEA
 
 
@@ -90,9 +134,9 @@ def rnea(
     qdd: np.ndarray,
     f_ext: Mapping[str, Load] | None = None,
     *,
-    f_ext_lab: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
+    f_ext_lab: Mapping[str, LabLoad] | None = None,
     gravity: tuple[float, float, float] | np.ndarray = GRAVITY,
-    offset_motion: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
+    offset_motion: Mapping[str, Arrays3] | None = None,
 ) -> np.ndarray:
     """Generalised forces of the chain for a motion and external loads.
 
@@ -109,6 +153,41 @@ def rnea(
     gravity: (3,) m/s², lab. Returns tau (n, nq): N for dofs 0-2, N·m for the rest; ``data``
     holds the joint loads, poses and velocities (see ChainData). NaN in, NaN out (per frame).
     """
+    inputs = prepare(model, data, q, qd, qdd, f_ext, f_ext_lab, gravity, offset_motion)
+    # numpy's buffered ufunc loop copies operands whose rows are shorter than its buffer (8192
+    # elements by default) when they are not contiguous, as the block views here are: with a
+    # buffer no longer than a block's row the loops run in place (about 2x faster per call).
+    old = np.setbufsize(BUFSIZE)
+    try:
+        return run_blocks(model, data, inputs, _tree_block, BLOCK, triple_major=True)
+    finally:
+        np.setbufsize(old)
+
+
+Inputs = tuple[
+    np.ndarray, np.ndarray, np.ndarray, dict[int, Load], dict[int, LabLoad], np.ndarray, Moving | None
+]
+Block = Callable[
+    [ChainModel, ChainData, slice, np.ndarray, np.ndarray, np.ndarray, dict[int, Load], dict[int, LabLoad],
+     np.ndarray, Moving | None],
+    None,
+]
+
+
+def prepare(
+    model: ChainModel,
+    data: ChainData,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    f_ext: Mapping[str, Load] | None,
+    f_ext_lab: Mapping[str, LabLoad] | None,
+    gravity: tuple[float, float, float] | np.ndarray,
+    offset_motion: Mapping[str, Arrays3] | None,
+) -> Inputs:
+    """Checked inputs of :func:`rnea`: q, qd, qdd (n, nq); loads: body index -> component-major
+    (force (3, n), moment (3, n)); lab loads: body index -> frame-major (force, point, moment);
+    gravity (3,); moving joint origins: leg dof k (0, 3, 6) -> three (3, 2, n) arrays."""
     n = data.n_frames
     if data.nq != model.nq:
         raise ParameterError("data", "workspace was built for another model")
@@ -119,23 +198,36 @@ def rnea(
     g = np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ParameterError("gravity", "must be a finite (3,) vector in m/s²")
-
     lab_loads = _check_lab_loads(model, f_ext_lab, n)
     moving = _collect_offset_motion(offset_motion, n)
-    tau = np.empty((n, model.nq))
-    for b0 in range(0, n, BLOCK):
-        sl = slice(b0, min(n, b0 + BLOCK))
-        q_b, qd_b, qdd_b = (np.ascontiguousarray(x[sl].T) for x in (q, qd, qdd))  # (nq, m)
+    return q, qd, qdd, loads, lab_loads, g, moving
+
+
+def run_blocks(
+    model: ChainModel, data: ChainData, inputs: Inputs, block: Block, size: int, *,
+    triple_major: bool = False,
+) -> np.ndarray:
+    """Run ``block`` on consecutive blocks of ``size`` frames, the inputs component-major (nq, m),
+    their rows in dof order or ``triple_major`` (see :func:`_triples`); returns tau (n, nq)."""
+    q, qd, qdd, loads, lab_loads, g, moving = inputs
+    n = data.n_frames
+    for b0 in range(0, n, size):
+        sl = slice(b0, min(n, b0 + size))
+        m = sl.stop - sl.start
+        q_b, qd_b, qdd_b = (_buf(data, f"in{i}", (model.nq, m)) for i in range(3))  # (nq, m)
+        for x, xb in ((q, q_b), (qd, qd_b), (qdd, qdd_b)):
+            if triple_major:  # the translations, then a, b, c of the seven triples
+                np.copyto(xb[:3], x[sl, :3].T)
+                np.copyto(xb[3:].reshape(3, 7, m), x[sl, 3:].reshape(m, 7, 3).transpose(2, 1, 0))
+            else:
+                np.copyto(xb, x[sl].T)
         mv = None if moving is None else {k: (p[..., sl], pd[..., sl], pdd[..., sl])
                                           for k, (p, pd, pdd) in moving.items()}
-        _rnea_block(model, data, sl, q_b, qd_b, qdd_b, loads, lab_loads, g, mv)
-        tau[sl] = data.tau_cm[:, sl].T
-    return tau
+        block(model, data, sl, q_b, qd_b, qdd_b, loads, lab_loads, g, mv)
+    return data.tau_cm.T.copy()
 
 
-def _collect_offset_motion(
-    offset_motion: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None, n: int
-) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
+def _collect_offset_motion(offset_motion: Mapping[str, Arrays3] | None, n: int) -> Moving | None:
     """joint -> (p, ṗ, p̈) -> leg dof k (0 hip, 3 knee, 6 ankle) -> three (3, 2, n) arrays."""
     if not offset_motion:
         return None
@@ -154,169 +246,9 @@ def _collect_offset_motion(
     return {k: (v[0], v[1], v[2]) for k, v in out.items()}
 
 
-BLOCK = 4096
-"""Frames per block: the working set of a block stays in the CPU cache (about 2x faster than
-one pass over 100k frames); the recursion itself is vectorised over the block's frames."""
-
-
-def _rnea_block(
-    model: ChainModel,
-    data: ChainData,
-    sl: slice,
-    qT: np.ndarray,
-    qdT: np.ndarray,
-    qddT: np.ndarray,
-    loads: dict,
-    lab_loads: dict,
-    g: np.ndarray,
-    moving: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
-) -> None:
-    """The recursion on the frames ``sl`` (component-major inputs (nq, m))."""
-    m = qT.shape[1]
-    axes, types, offsets = model.axes, model.joint_types, model.offsets
-    cq, sq = np.cos(qT[3:]), np.sin(qT[3:])  # revolute dofs 3..23
-
-    # ---------------------------------------------------------------- outward: root J1..J6
-    # The state of a link is one stacked array X (3, 6, *batch): X[:, 0] = ω, X[:, 1] = ω̇,
-    # X[:, 2] = v̇ (link frame), X[k, 3 + r] = R[r, k] (column k of the link's rotation in the
-    # lab). An elementary rotation transforms all six alike, so one in-place step serves them.
-    if any(t == "prismatic" for t in types[3:6]) or any(t != "prismatic" for t in types[:3]):
-        raise ParameterError("model", "the root must be three translations then three rotations")
-    a0 = np.broadcast_to((-g)[:, None], (3, m))
-    pos = np.zeros((3, m))
-    p_full: list[np.ndarray | None] = []
-    x = np.zeros((3, 6, m))
-    x[:, 2] = a0
-    for k in range(3):
-        x[k, 3 + k] = 1.0
-    for j in range(6):
-        ax = axes[j]
-        if types[j] == "prismatic":  # J1..J3: the base does not rotate, R = I, ω = 0
-            p = np.zeros((3, m))
-            p += offsets[j][:, None]
-            p[ax] += qT[j]
-            p_full.append(p)
-            x[ax, 2] += qddT[j]
-            pos += p
-        else:
-            pr = offsets[j][:, None] if np.any(offsets[j]) else None
-            p_full.append(pr)
-            _out_step(x, pos, ax, cq[j - 3], sq[j - 3], qdT[j], qddT[j], pr)
-    ub = model.body_index["upper_body"]
-    w, dw, a = x[:, 0], x[:, 1], x[:, 2]
-    data.omega[:, ub, sl], data.domega[:, ub, sl], data.accel[:, ub, sl] = w, dw, a
-    data.rot[:, :, ub, sl], data.pos[:, ub, sl] = x[:, 3:6].transpose(1, 0, 2), pos
-
-    # ---------------------------------------------------------------- outward: both legs
-    # The same, batched over the sides: (3, 6, 2, m) for (left, right).
-    lp = model.legs
-    qdL = qdT[6:].reshape(2, 9, m).transpose(1, 0, 2)  # (9, 2, m)
-    qddL = qddT[6:].reshape(2, 9, m).transpose(1, 0, 2)
-    cL = cq[3:].reshape(2, 9, m).transpose(1, 0, 2)
-    sL = sq[3:].reshape(2, 9, m).transpose(1, 0, 2)
-    lx = np.repeat(x[:, :, None], 2, axis=2)
-    lpos = np.repeat(pos[:, None], 2, axis=1)
-    leg_offset = list(lp.offset)
-    for k, (p_k, _, _) in (moving or {}).items():
-        leg_offset[k] = p_k
-    for k in range(9):
-        if moving and k in moving:  # a moving joint origin: the extra transfer terms, parent frame
-            _, pd_k, pdd_k = moving[k]
-            lx[:, 2] += 2.0 * sp.cross(lx[:, 0], pd_k) + pdd_k
-        _out_step(lx, lpos, axes[6 + k], cL[k], sL[k], qdL[k], qddL[k], leg_offset[k])
-        if k % 3 == 2:
-            bodies = slice(1 + k // 3, 7, 3)  # left, right of this segment (BODIES order)
-            data.omega[:, bodies, sl], data.domega[:, bodies, sl] = lx[:, 0], lx[:, 1]
-            data.accel[:, bodies, sl] = lx[:, 2]
-            data.rot[:, :, bodies, sl], data.pos[:, bodies, sl] = lx[:, 3:6].transpose(1, 0, 2, 3), lpos
-    bl = _block_loads(loads, sl)
-    if lab_loads:
-        _add_lab_loads(model, data, lab_loads, bl, sl, m)
-
-    # ---------------------------------------------------------------- inward: both legs
-    # y (3, 2, 2, m): y[:, 0] = f, y[:, 1] = n of the current link, per side.
-    y = np.zeros((3, 2, 2, m))
-    f, mom = y[:, 0], y[:, 1]
-    for k in range(8, -1, -1):
-        if k < 8:  # the child link k + 1: R f_{k+1}, R n_{k+1} + P_{k+1} × R f_{k+1}
-            sp.rotate_in_place(y, axes[6 + k + 1], cL[k + 1], sL[k + 1], transpose=False)
-            pc = leg_offset[k + 1]
-            if pc is not None:
-                mom += sp.cross(pc, f)
-        if k % 3 == 2:
-            seg = k // 3
-            bodies = slice(1 + seg, 7, 3)
-            mk, ck, ik = lp.mass[k], lp.com[k], lp.inertia[k]
-            if mk is not None and ck is not None and ik is not None:
-                fb, nb = _body_wrench(
-                    mk, ck, ik,
-                    data.omega[:, bodies, sl], data.domega[:, bodies, sl], data.accel[:, bodies, sl],
-                )
-                f += fb
-                mom += nb
-            app = bl["legs"][seg]
-            if app is not None:
-                f -= app[0]
-                mom -= app[1]
-            data.f_local[:, bodies, sl], data.n_local[:, bodies, sl] = f, mom
-        ax = axes[6 + k]
-        data.tau_cm[6 + k, sl] = mom[ax, 0]
-        data.tau_cm[15 + k, sl] = mom[ax, 1]
-
-    # ---------------------------------------------------------------- inward: root J6..J1
-    sp.rotate_in_place(y, axes[6], cL[0], sL[0], transpose=False)
-    p0 = leg_offset[0]
-    if p0 is not None:
-        mom += sp.cross(p0, f)
-    yr = y.sum(axis=2)  # (3, 2, m): the two hips' loads on the upper body
-    fr, nr = yr[:, 0], yr[:, 1]
-    b5 = model.body_dof["upper_body"]
-    if model.mass[b5] or np.any(model.inertia[b5]):
-        fb, nb = _body_wrench(model.mass[b5], model.com[b5][:, None], model.inertia[b5][:, :, None], w, dw, a)
-        fr += fb
-        nr += nb
-    if bl["upper_body"] is not None:
-        fr -= bl["upper_body"][0]
-        nr -= bl["upper_body"][1]
-    data.f_local[:, ub, sl], data.n_local[:, ub, sl] = fr, nr
-    for j in range(5, -1, -1):
-        if j < 5:  # child j + 1 (the root links 0..4 are massless)
-            axc = axes[j + 1]
-            if types[j + 1] == "revolute":
-                sp.rotate_in_place(yr, axc, cq[j - 2], sq[j - 2], transpose=False)
-            pc = p_full[j + 1]
-            if pc is not None:
-                nr += sp.cross(pc, fr)
-        data.tau_cm[j, sl] = nr[axes[j]] if types[j] == "revolute" else fr[axes[j]]
-
-    # ---------------------------------------------------------------- lab-frame joint loads
-    r = data.rot[..., sl]
-    data.f_lab[..., sl] = sp.matvec(r, data.f_local[..., sl])
-    data.n_lab[..., sl] = sp.matvec(r, data.n_local[..., sl])
-
-
-def _out_step(
-    x: np.ndarray, pos: np.ndarray, ax: int, c: np.ndarray, s: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-    p: np.ndarray | None,
-) -> None:
-    """One revolute dof outward, in place on the stacked state x (3, 6, *batch) and the origin
-    pos (3, *batch) lab: the offset P (parent frame), then Rot(ax, θ)ᵀ, then the joint's rates."""
-    w, dw, a = x[:, 0], x[:, 1], x[:, 2]
-    if p is not None:
-        a += sp.cross(dw, p)
-        a += sp.cross(w, sp.cross(w, p))
-        pos += x[0, 3:6] * p[0] + x[1, 3:6] * p[1] + x[2, 3:6] * p[2]
-    sp.rotate_in_place(x, ax, c, s, transpose=True)
-    i, j = sp.PLANE[ax]
-    dw[i] += w[j] * qd  # + (Rᵀω) × q̇ ẑ
-    dw[j] -= w[i] * qd
-    dw[ax] += qdd
-    w[ax] += qd
-
-
-def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict:
-    """f_ext -> component-major (3, n) for the upper body, (3, 2, n) per leg segment."""
-    loads: dict = {"upper_body": None, "legs": [None, None, None]}
+def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict[int, Load]:
+    """f_ext -> body index -> component-major (force (3, n), moment (3, n)), summed per body."""
+    loads: dict[int, Load] = {}
     if not f_ext:
         return loads
     unknown = [b for b in f_ext if b not in model.body_index]
@@ -329,28 +261,16 @@ def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) 
             raise ParameterError(f"f_ext.{body}", "must be (force_local, moment_local)") from exc
         fl = _frames_array(f"f_ext.{body}.force", force, n, 3).T
         ml = _frames_array(f"f_ext.{body}.moment", moment, n, 3).T
-        _put_load(loads, model, body, fl, ml, n)
+        b = model.body_index[body]
+        old = loads.get(b)
+        loads[b] = (fl, ml) if old is None else (old[0] + fl, old[1] + ml)
     return loads
 
 
-def _put_load(loads: dict, model: ChainModel, body: str, fl: np.ndarray, ml: np.ndarray, n: int) -> None:
-    if body == "upper_body":
-        old = loads["upper_body"]
-        loads["upper_body"] = (fl, ml) if old is None else (old[0] + fl, old[1] + ml)
-        return
-    side, seg = body.split("_", 1)
-    k = ("thigh", "shank", "foot").index(seg)
-    s = SIDES.index(side)
-    if loads["legs"][k] is None:
-        loads["legs"][k] = (np.zeros((3, 2, n)), np.zeros((3, 2, n)))
-    loads["legs"][k][0][:, s] += fl
-    loads["legs"][k][1][:, s] += ml
-
-
 def _check_lab_loads(
-    model: ChainModel, f_ext_lab: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None, n: int
-) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    model: ChainModel, f_ext_lab: Mapping[str, LabLoad] | None, n: int
+) -> dict[int, LabLoad]:
+    out: dict[int, LabLoad] = {}
     for body, load in (f_ext_lab or {}).items():
         if body not in model.body_index:
             raise ParameterError("f_ext_lab", f"unknown body {body}")
@@ -358,7 +278,7 @@ def _check_lab_loads(
             force, point, moment = load
         except (TypeError, ValueError) as exc:
             raise ParameterError(f"f_ext_lab.{body}", "must be (force, point, free_moment)") from exc
-        out[body] = (
+        out[model.body_index[body]] = (
             _frames_array(f"f_ext_lab.{body}.force", force, n, 3),
             _frames_array(f"f_ext_lab.{body}.point", point, n, 3),
             _frames_array(f"f_ext_lab.{body}.moment", moment, n, 3),
@@ -366,24 +286,217 @@ def _check_lab_loads(
     return out
 
 
-def _block_loads(loads: dict, sl: slice) -> dict:
-    """The frames ``sl`` of the collected loads (copies: lab loads may be added)."""
-    ub = loads["upper_body"]
-    return {
-        "upper_body": None if ub is None else (ub[0][:, sl].copy(), ub[1][:, sl].copy()),
-        "legs": [None if x is None else (x[0][..., sl].copy(), x[1][..., sl].copy()) for x in loads["legs"]],
-    }
+# ------------------------------------------------------------------- the collapsed recursion
 
 
-def _add_lab_loads(
-    model: ChainModel, data: ChainData, lab_loads: dict, bl: dict, sl: slice, m: int
+def _buf(data: ChainData, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A named scratch array kept in ``data`` between calls: the per-block temporaries are not
+    reallocated (fresh memory costs a page fault per 4 KiB on first touch)."""
+    key = (name, shape)
+    a = data.scratch.get(key)
+    if a is None:
+        a = data.scratch[key] = np.empty(shape)
+    return a
+
+
+def _triples(
+    data: ChainData, qT: np.ndarray, qdT: np.ndarray, qddT: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The seven Y-X-Z triples at once (t = 0 root J4..J6, 1..3 left hip/knee/ankle, 4..6 right;
+    triple t ends in body t). Inputs (24, m) triple-major: rows 0-2 the translations, 3-9 the
+    first angle a of the seven triples, 10-16 b, 17-23 c (each a contiguous (7, m) array).
+    Returns R (3, 3, 7, m), ω_r (3, 7, m) rad/s and the ω̇ terms of the triple's own rates
+    (3, 7, m) rad/s², both in the segment frame, and cos c, sin c (7, m)."""
+    m = qT.shape[1]
+    cq = np.cos(qT[3:], out=_buf(data, "cos", (21, m)))
+    sq = np.sin(qT[3:], out=_buf(data, "sin", (21, m)))
+    ca, cb, cc = cq[0:7], cq[7:14], cq[14:21]
+    sa, sb, sc = sq[0:7], sq[7:14], sq[14:21]
+    da, db, dc = qdT[3:10], qdT[10:17], qdT[17:24]
+    dda, ddb, ddc = qddT[3:10], qddT[10:17], qddT[17:24]
+    t = _buf(data, "t7", (7, m))
+    sasb = np.multiply(sa, sb, out=_buf(data, "t7b", (7, m)))
+    casb = np.multiply(ca, sb, out=_buf(data, "t7c", (7, m)))
+    r = _buf(data, "rel", (3, 3, 7, m))
+    np.multiply(ca, cc, out=r[0, 0])
+    r[0, 0] += np.multiply(sasb, sc, out=t)
+    np.multiply(sasb, cc, out=r[0, 1])
+    r[0, 1] -= np.multiply(ca, sc, out=t)
+    np.multiply(sa, cb, out=r[0, 2])
+    np.multiply(cb, sc, out=r[1, 0])
+    np.multiply(cb, cc, out=r[1, 1])
+    np.negative(sb, out=r[1, 2])
+    np.multiply(casb, sc, out=r[2, 0])
+    r[2, 0] -= np.multiply(sa, cc, out=t)
+    np.multiply(sa, sc, out=r[2, 1])
+    r[2, 1] += np.multiply(casb, cc, out=t)
+    np.multiply(ca, cb, out=r[2, 2])
+    # u_y = R[1, :] (row 1), u_x = (cos c, -sin c, 0)
+    w = _buf(data, "w_rel", (3, 7, m))
+    np.multiply(da, r[1, 0], out=w[0])
+    w[0] += np.multiply(db, cc, out=t)
+    np.multiply(da, r[1, 1], out=w[1])
+    w[1] -= np.multiply(db, sc, out=t)
+    np.multiply(da, r[1, 2], out=w[2])
+    w[2] += dc
+    # ä u_y + b̈ u_x + c̈ ẑ + ȧḃ (u_y × u_x) + ċ (ω_r[0], ω_r[1], ·) × ẑ, u_y × u_x = (-sb sc, -sb cc, -cb)
+    dw = _buf(data, "dw_rel", (3, 7, m))
+    ab = np.multiply(da, db, out=sasb)
+    absb = np.multiply(ab, sb, out=casb)
+    np.multiply(dda, r[1, 0], out=dw[0])
+    dw[0] += np.multiply(ddb, cc, out=t)
+    dw[0] -= np.multiply(absb, sc, out=t)
+    dw[0] += np.multiply(dc, w[1], out=t)
+    np.multiply(dda, r[1, 1], out=dw[1])
+    dw[1] -= np.multiply(ddb, sc, out=t)
+    dw[1] -= np.multiply(absb, cc, out=t)
+    dw[1] -= np.multiply(dc, w[0], out=t)
+    np.multiply(dda, r[1, 2], out=dw[2])
+    dw[2] += ddc
+    dw[2] -= np.multiply(ab, cb, out=t)
+    return r, w, dw, cc, sc
+
+
+def _leg_offset(
+    model: ChainModel, moving: Moving | None, k: int
+) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, tuple[bool, bool, bool]]:
+    """Leg joint k (0 hip, 1 knee, 2 ankle): P (3, 2, 1 or m) m or None (zero), ṗ, p̈ (None:
+    constant) and which components of P may be non-zero."""
+    if moving and 3 * k in moving:
+        return (*moving[3 * k], ALL)
+    return model.tree.offset[k], None, None, model.tree.offset_nz[k]
+
+
+def _tree_block(
+    model: ChainModel,
+    data: ChainData,
+    sl: slice,
+    qT: np.ndarray,
+    qdT: np.ndarray,
+    qddT: np.ndarray,
+    loads: dict[int, Load],
+    lab_loads: dict[int, LabLoad],
+    g: np.ndarray,
+    moving: Moving | None = None,
 ) -> None:
-    for body, (force, point, moment) in lab_loads.items():
-        b = model.body_index[body]
-        fl, ml = external_load_local(
-            data.rotation[b, sl], data.origin[b, sl], force[sl], point[sl], moment[sl]
-        )
-        _put_load(bl, model, body, fl.T, ml.T, m)
+    """The recursion on the frames ``sl`` (component-major inputs (nq, m)), straight into data."""
+    m = qT.shape[1]
+    st = data.state[..., sl]  # (3, 6, 7, m): ω, ω̇, v̇, rows of the lab rotation
+    wr = data.wrench[..., sl]  # (3, 2, 7, m): f, n
+    pos = data.pos[..., sl]  # (3, 7, m)
+    tc = data.tau_cm[:, sl]  # (24, m)
+    rel, w_r, dw_r, cc, sc = _triples(data, qT, qdT, qddT)
+    t2, t2b = _buf(data, "t2", (2, m)), _buf(data, "t2b", (2, m))
+    t32 = _buf(data, "t32", (3, 2, m))
+
+    # ------------------------------------------------ outward: J1..J3 (R = I, ω = 0), J4..J6
+    st[:, 0, 0] = w_r[:, 0]
+    st[:, 1, 0] = dw_r[:, 0]
+    st[:, 3:6, 0] = rel[:, :, 0].swapaxes(0, 1)
+    base = _buf(data, "base", (3, m))  # d̈ - g, lab
+    for ax, dof in ((0, 1), (1, 0), (2, 2)):
+        np.subtract(qddT[dof], g[ax], out=base[ax])
+        pos[ax, 0] = qT[dof]
+    np.einsum("ikm,im->km", rel[:, :, 0], base, out=st[:, 2, 0])
+
+    # ------------------------------------------------ outward: hip, knee, ankle of both legs
+    x = _buf(data, "x", (3, 6, 2, m))  # the parent's state, then its origin's acceleration
+    for k in range(3):
+        child = slice(1 + k, 7, 3)
+        parent = slice(0, 1) if k == 0 else slice(k, 7, 3)
+        np.copyto(x, st[:, :, parent])
+        w, dw, a = x[:, 0], x[:, 1], x[:, 2]
+        p, pd, pdd, nz = _leg_offset(model, moving, k)
+        pc = pos[:, child]
+        if p is not None:  # v̇ += ω̇ × P + ω (ω·P) - P (ω·ω); origin += R_lab P
+            _add_cross(a, dw, p, t2, ALL, nz)
+            a += np.multiply(w, _dot(w, p, t2b, t2, nz), out=t32)
+            a -= np.multiply(p, _dot(w, w, t2b, t2), out=t32)
+            np.copyto(pc, pos[:, parent])
+            for j in range(3):
+                if nz[j]:
+                    pc += np.multiply(x[j, 3:6], p[j], out=t32)
+        else:
+            pc[...] = pos[:, parent]
+        if pd is not None and pdd is not None:  # a moving origin: + 2 ω × ṗ + p̈
+            _add_cross(a, w, np.multiply(pd, 2.0, out=_buf(data, "pd2", (3, 2, m))), t2)
+            a += pdd
+        y = st[:, :, child]
+        np.einsum("kjsm,kvsm->jvsm", rel[:, :, child], x, out=y)
+        _add_cross(y[:, 1], y[:, 0], w_r[:, child], t2)
+        y[:, 1] += dw_r[:, child]
+        y[:, 0] += w_r[:, child]
+
+    # ------------------------------------------------ the seven segment wrenches, less the loads
+    _wrenches(data, model.tree, st, wr, m)
+    for b, (fl, ml) in loads.items():
+        wr[:, 0, b] -= fl[:, sl]
+        wr[:, 1, b] -= ml[:, sl]
+    for b, (force, point, moment) in lab_loads.items():
+        fl, ml = _lab_load(st[:, :, b], pos[:, b], force[sl].T, point[sl].T, moment[sl].T)
+        wr[:, 0, b] -= fl
+        wr[:, 1, b] -= ml
+
+    # ------------------------------------------------ inward: ankle, knee, hip, then the root
+    u = _buf(data, "u", (3, 2, 2, m))
+    for k in (2, 1, 0):
+        child = slice(1 + k, 7, 3)
+        np.einsum("ijsm,jvsm->ivsm", rel[:, :, child], wr[:, :, child], out=u)
+        p, _, _, nz = _leg_offset(model, moving, k)
+        if p is not None:
+            _add_cross(u[:, 1], p, u[:, 0], t2, nz, ALL)
+        if k:
+            wr[:, :, slice(k, 7, 3)] += u
+        else:
+            wr[:, :, 0] += u[:, :, 0]
+            wr[:, :, 0] += u[:, :, 1]
+
+    # ------------------------------------------------ τ and the lab-frame joint loads
+    nm = wr[:, 1]
+    np.einsum("ibm,ibm->bm", rel[1], nm, out=tc[3::3])  # n · u_y
+    np.multiply(cc, nm[0], out=tc[4::3])  # n · u_x
+    tc[4::3] -= np.multiply(sc, nm[1], out=_buf(data, "t7", (7, m)))
+    tc[5::3] = nm[2]
+    wl = data.wrench_lab[..., sl]
+    np.einsum("kibm,kvbm->ivbm", st[:, 3:6], wr, out=wl)
+    for ax, dof in ((0, 1), (1, 0), (2, 2)):
+        tc[dof] = wl[ax, 0, 0]
+
+
+def _wrenches(data: ChainData, tp: TreeParams, st: np.ndarray, wr: np.ndarray, m: int) -> None:
+    """wr[:, 0] = F = m v̇_c, wr[:, 1] = N + P_c × F (about the origin) for all seven segments."""
+    w, dw, a = st[:, 0], st[:, 1], st[:, 2]
+    f, nm = wr[:, 0], wr[:, 1]
+    c, nz = tp.com, tp.com_nz
+    t, tb = _buf(data, "t7", (7, m)), _buf(data, "t7b", (7, m))
+    t37 = _buf(data, "t37", (3, 7, m))
+    np.copyto(f, a)  # v̇_c = v̇ + ω̇ × c + ω (ω·c) - c (ω·ω)
+    _add_cross(f, dw, c, t, ALL, nz)
+    f += np.multiply(w, _dot(w, c, tb, t, nz), out=t37)
+    f -= np.multiply(c, _dot(w, w, tb, t), out=t37)
+    f *= tp.mass
+    if tp.inertia.ndim == 3:  # principal axes: the diagonal only
+        np.multiply(tp.inertia, dw, out=nm)
+        iw = np.multiply(tp.inertia, w, out=t37)
+    else:
+        ins = tp.inertia[..., 0]
+        np.einsum("ijb,jbm->ibm", ins, dw, out=nm)
+        iw = np.einsum("ijb,jbm->ibm", ins, w, out=t37)
+    _add_cross(nm, w, iw, t)
+    _add_cross(nm, c, f, t, nz, ALL)
+
+
+def _lab_load(
+    state: np.ndarray, origin: np.ndarray, force: np.ndarray, point: np.ndarray, moment: np.ndarray
+) -> Load:
+    """:func:`external_load_local` component-major: state (3, 6, m) of the body (state[k, 3 + i] =
+    R[i, k]), origin (3, m), force, point, moment (3, m) lab -> (force, moment) (3, m) local."""
+    no_contact = np.all(force == 0.0, axis=0) & ~np.isfinite(point)
+    arm = np.subtract(point, origin)
+    arm[no_contact] = 0.0
+    m_lab = moment + sp.cross(arm, force)
+    rows = state[:, 3:6]
+    return np.einsum("kim,im->km", rows, force), np.einsum("kim,im->km", rows, m_lab)
 
 
 # ------------------------------------------------------------------------------ outputs
