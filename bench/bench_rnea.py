@@ -1,7 +1,11 @@
 """RNEA throughput: frames/s of one ``rnea`` call on the full tree (root + both legs, 24 dofs).
 
-Usage: ``.venv/bin/python bench/bench_rnea.py [--repeats 7]``. Prints the median over the
-repeats (after one warm-up) at 1,200 and 120,000 frames, with ground reactions on both feet.
+Usage: ``.venv/bin/python bench/bench_rnea.py [--repeats 9] [--appendix]``. Prints the median
+over the repeats (after one warm-up) at 1,200 and 120,000 frames, with ground reactions on both
+feet, as tree-frames/s (one frame = the root and both legs) and leg-frames/s (= 2 x tree-frames/s:
+every call computes both legs; the root's J1..J6 are in the time too, so this is what one leg
+gets, conservatively). There is no single-leg model to time on its own. ``--appendix`` also times
+``core.rnea_appendix`` (the per-dof recursion), interleaved with ``rnea``, and prints the ratio.
 """
 
 from __future__ import annotations
@@ -10,11 +14,13 @@ import argparse
 import os
 import platform
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from core.model import ChainData, build_model
 from core.rnea import rnea
+from core.rnea_appendix import rnea_appendix
 from core.segments import SegmentInertia
 
 
@@ -34,8 +40,9 @@ def _model():
     return build_model(inertias, offsets)
 
 
-def bench(n_frames: int, repeats: int) -> tuple[float, float]:
-    """Median wall-clock and median process-CPU seconds of one call at n_frames."""
+def bench(n_frames: int, repeats: int, funcs: list[Callable]) -> list[tuple[float, float]]:
+    """Per function: median wall-clock and median process-CPU seconds of one call at n_frames
+    (the functions interleaved, each with its own workspace)."""
     model = _model()
     rng = np.random.default_rng(0)
     t = np.arange(n_frames) / 120.0
@@ -45,29 +52,42 @@ def bench(n_frames: int, repeats: int) -> tuple[float, float]:
     qdd = -0.3 * w**2 * np.sin(w * t[:, None])
     f_ext = {f"{s}_foot": (rng.normal(0, 50, (n_frames, 3)) + [0, 0, 350], rng.normal(0, 20, (n_frames, 3)))
              for s in ("left", "right")}
-    data = ChainData(model, n_frames)
-    rnea(model, data, q, qd, qdd, f_ext)  # warm-up
-    wall, cpu = [], []
+    datas = [ChainData(model, n_frames) for _ in funcs]
+    for f, data in zip(funcs, datas, strict=True):
+        f(model, data, q, qd, qdd, f_ext)  # warm-up
+    wall: list[list[float]] = [[] for _ in funcs]
+    cpu: list[list[float]] = [[] for _ in funcs]
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        rnea(model, data, q, qd, qdd, f_ext)
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return float(np.median(wall)), float(np.median(cpu))
+        for i, (f, data) in enumerate(zip(funcs, datas, strict=True)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            f(model, data, q, qd, qdd, f_ext)
+            wall[i].append(time.perf_counter() - t0)
+            cpu[i].append(time.process_time() - c0)
+    return [(float(np.median(a)), float(np.median(b))) for a, b in zip(wall, cpu, strict=True)]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--appendix", action="store_true", help="also time core.rnea_appendix (interleaved)")
     args = ap.parse_args()
-    cpu = platform.processor() or platform.machine()
-    print(f"machine: {cpu}, {os.cpu_count()} CPUs, numpy {np.__version__}")
+    cpu_name = platform.processor() or platform.machine()
+    print(f"machine: {cpu_name}, {os.cpu_count()} CPUs, numpy {np.__version__}")
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print("frames/s of one call = both legs + root (24 dofs); median of", args.repeats, "runs")
+    print(f"one call = root + both legs (24 dofs); median of {args.repeats} runs; "
+          "tree = frames/s, leg = 2 x frames/s (both legs per call)")
+    funcs: list[tuple[str, Callable]] = [("rnea", rnea)]
+    if args.appendix:
+        funcs.append(("appendix", rnea_appendix))
     for n in (1_200, 120_000):
-        wall, cpu = bench(n, args.repeats)
-        print(f"{n:>8} frames: wall {wall * 1e3:8.2f} ms = {n / wall:>10,.0f} frames/s;"
-              f"  CPU {cpu * 1e3:8.2f} ms = {n / cpu:>10,.0f} frames/s")
+        results = bench(n, args.repeats, [f for _, f in funcs])
+        for (name, _), (wall, cpu) in zip(funcs, results, strict=True):
+            print(f"{name:>8} {n:>7} frames: wall {wall * 1e3:7.2f} ms = {n / wall / 1e6:5.3f} M tree"
+                  f"-frames/s = {2 * n / wall / 1e6:5.3f} M leg-frames/s;  CPU {cpu * 1e3:7.2f} ms ="
+                  f" {n / cpu / 1e6:5.3f} M tree = {2 * n / cpu / 1e6:5.3f} M leg")
+        if args.appendix:
+            print(f"{'':>8} {n:>7} frames: appendix / rnea wall time = {results[1][0] / results[0][0]:.2f}")
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":
