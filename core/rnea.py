@@ -123,6 +123,18 @@ def _dot(
     return out
 
 
+def _sub_scaled(
+    out: np.ndarray, v: np.ndarray, s: np.ndarray, nz: tuple[bool, bool, bool], tmp: np.ndarray
+) -> None:
+    """out -= v s, v component-major (3, *batch) with non-zero components nz, s (*batch)."""
+    if all(nz):
+        out -= np.multiply(v, s, out=tmp)
+        return
+    for k in range(3):
+        if nz[k]:
+            out[k] -= np.multiply(v[k], s, out=tmp[k])
+
+
 # -------------------------------------------------------------------------------- RNEA
 
 
@@ -411,7 +423,7 @@ def _tree_block(
         if p is not None:  # v̇ += ω̇ × P + ω (ω·P) - P (ω·ω); origin += R_lab P
             _add_cross(a, dw, p, t2, ALL, nz)
             a += np.multiply(w, _dot(w, p, t2b, t2, nz), out=t32)
-            a -= np.multiply(p, _dot(w, w, t2b, t2), out=t32)
+            _sub_scaled(a, p, _dot(w, w, t2b, t2), nz, t32)
             np.copyto(pc, pos[:, parent])
             for j in range(3):
                 if nz[j]:
@@ -473,7 +485,7 @@ def _wrenches(data: ChainData, tp: TreeParams, st: np.ndarray, wr: np.ndarray, m
     np.copyto(f, a)  # v̇_c = v̇ + ω̇ × c + ω (ω·c) - c (ω·ω)
     _add_cross(f, dw, c, t, ALL, nz)
     f += np.multiply(w, _dot(w, c, tb, t, nz), out=t37)
-    f -= np.multiply(c, _dot(w, w, tb, t), out=t37)
+    _sub_scaled(f, c, _dot(w, w, tb, t), nz, t37)
     f *= tp.mass
     if tp.inertia.ndim == 3:  # principal axes: the diagonal only
         np.multiply(tp.inertia, dw, out=nm)
