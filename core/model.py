@@ -299,16 +299,16 @@ class ChainData:
         self.nq = model.nq
         nb = len(model.bodies)
         # Component-major stores: (3, n_bodies, n) vectors, (3, 3, n_bodies, n) rotations, as
-        # views of two stacks that the RNEA fills in one operation per step: state[:, v] is
-        # ω, ω̇, v̇ (v = 0, 1, 2) and state[k, 3 + i] = rot[i, k] (the rows of the rotation);
+        # views of stacks that the RNEA fills in one operation per step: state[:, v] is ω, ω̇
+        # (v = 0, 1), state[k, 2 + i] = rot[i, k] (the rows of the rotation), state[:, 5] v̇;
         # wrench[:, 0] / wrench[:, 1] the joint force / moment (local), wrench_lab the same, lab.
         self.state = np.zeros((3, 6, nb, n))
         self.wrench = np.zeros((3, 2, nb, n))
         self.wrench_lab = np.zeros((3, 2, nb, n))
         self.f_local, self.n_local = self.wrench[:, 0], self.wrench[:, 1]
         self.f_lab, self.n_lab = self.wrench_lab[:, 0], self.wrench_lab[:, 1]
-        self.omega, self.domega, self.accel = self.state[:, 0], self.state[:, 1], self.state[:, 2]
-        self.rot = self.state[:, 3:6].swapaxes(0, 1)
+        self.omega, self.domega, self.accel = self.state[:, 0], self.state[:, 1], self.state[:, 5]
+        self.rot = self.state[:, 2:5].swapaxes(0, 1)
         self.pos = np.zeros((3, nb, n))
         self.tau_cm = np.zeros((model.nq, n))
         self.scratch: dict[tuple[str, tuple[int, ...]], np.ndarray] = {}  # the RNEA's temporaries

@@ -393,7 +393,7 @@ def _tree_block(
 ) -> None:
     """The recursion on the frames ``sl`` (component-major inputs (nq, m)), straight into data."""
     m = qT.shape[1]
-    st = data.state[..., sl]  # (3, 6, 7, m): ω, ω̇, v̇, rows of the lab rotation
+    st = data.state[..., sl]  # (3, 6, 7, m): ω, ω̇, the rows of the lab rotation, v̇
     wr = data.wrench[..., sl]  # (3, 2, 7, m): f, n
     pos = data.pos[..., sl]  # (3, 7, m)
     tc = data.tau_cm[:, sl]  # (24, m)
@@ -404,20 +404,21 @@ def _tree_block(
     # ------------------------------------------------ outward: J1..J3 (R = I, ω = 0), J4..J6
     st[:, 0, 0] = w_r[:, 0]
     st[:, 1, 0] = dw_r[:, 0]
-    st[:, 3:6, 0] = rel[:, :, 0].swapaxes(0, 1)
+    st[:, 2:5, 0] = rel[:, :, 0].swapaxes(0, 1)
     base = _buf(data, "base", (3, m))  # d̈ - g, lab
     for ax, dof in ((0, 1), (1, 0), (2, 2)):
         np.subtract(qddT[dof], g[ax], out=base[ax])
         pos[ax, 0] = qT[dof]
-    np.einsum("ikm,im->km", rel[:, :, 0], base, out=st[:, 2, 0])
+    np.einsum("ikm,im->km", rel[:, :, 0], base, out=st[:, 5, 0])
 
     # ------------------------------------------------ outward: hip, knee, ankle of both legs
-    x = _buf(data, "x", (3, 6, 2, m))  # the parent's state, then its origin's acceleration
+    a = _buf(data, "a_o", (3, 2, m))  # the parent's v̇, then its joint origin's (the transfer)
     for k in range(3):
         child = slice(1 + k, 7, 3)
         parent = slice(0, 1) if k == 0 else slice(k, 7, 3)
-        np.copyto(x, st[:, :, parent])
-        w, dw, a = x[:, 0], x[:, 1], x[:, 2]
+        x = st[:, :, parent]  # the parent's state, read in place (for the hips: broadcast)
+        w, dw = x[:, 0], x[:, 1]
+        np.copyto(a, x[:, 5])
         p, pd, pdd, nz = _leg_offset(model, moving, k)
         pc = pos[:, child]
         if p is not None:  # v̇ += ω̇ × P + ω (ω·P) - P (ω·ω); origin += R_lab P
@@ -427,14 +428,15 @@ def _tree_block(
             np.copyto(pc, pos[:, parent])
             for j in range(3):
                 if nz[j]:
-                    pc += np.multiply(x[j, 3:6], p[j], out=t32)
+                    pc += np.multiply(x[j, 2:5], p[j], out=t32)
         else:
             pc[...] = pos[:, parent]
         if pd is not None and pdd is not None:  # a moving origin: + 2 ω × ṗ + p̈
             _add_cross(a, w, np.multiply(pd, 2.0, out=_buf(data, "pd2", (3, 2, m))), t2)
             a += pdd
         y = st[:, :, child]
-        np.einsum("kjsm,kvsm->jvsm", rel[:, :, child], x, out=y)
+        np.einsum("kjsm,kvsm->jvsm", rel[:, :, child], x[:, :5], out=y[:, :5])
+        np.einsum("kjsm,ksm->jsm", rel[:, :, child], a, out=y[:, 5])
         _add_cross(y[:, 1], y[:, 0], w_r[:, child], t2)
         y[:, 1] += dw_r[:, child]
         y[:, 0] += w_r[:, child]
@@ -470,14 +472,14 @@ def _tree_block(
     tc[4::3] -= np.multiply(sc, nm[1], out=_buf(data, "t7", (7, m)))
     tc[5::3] = nm[2]
     wl = data.wrench_lab[..., sl]
-    np.einsum("kibm,kvbm->ivbm", st[:, 3:6], wr, out=wl)
+    np.einsum("kibm,kvbm->ivbm", st[:, 2:5], wr, out=wl)
     for ax, dof in ((0, 1), (1, 0), (2, 2)):
         tc[dof] = wl[ax, 0, 0]
 
 
 def _wrenches(data: ChainData, tp: TreeParams, st: np.ndarray, wr: np.ndarray, m: int) -> None:
     """wr[:, 0] = F = m v̇_c, wr[:, 1] = N + P_c × F (about the origin) for all seven segments."""
-    w, dw, a = st[:, 0], st[:, 1], st[:, 2]
+    w, dw, a = st[:, 0], st[:, 1], st[:, 5]
     f, nm = wr[:, 0], wr[:, 1]
     c, nz = tp.com, tp.com_nz
     t, tb = _buf(data, "t7", (7, m)), _buf(data, "t7b", (7, m))
@@ -501,13 +503,13 @@ def _wrenches(data: ChainData, tp: TreeParams, st: np.ndarray, wr: np.ndarray, m
 def _lab_load(
     state: np.ndarray, origin: np.ndarray, force: np.ndarray, point: np.ndarray, moment: np.ndarray
 ) -> Load:
-    """:func:`external_load_local` component-major: state (3, 6, m) of the body (state[k, 3 + i] =
+    """:func:`external_load_local` component-major: state (3, 6, m) of the body (state[k, 2 + i] =
     R[i, k]), origin (3, m), force, point, moment (3, m) lab -> (force, moment) (3, m) local."""
     no_contact = np.all(force == 0.0, axis=0) & ~np.isfinite(point)
     arm = np.subtract(point, origin)
     arm[no_contact] = 0.0
     m_lab = moment + sp.cross(arm, force)
-    rows = state[:, 3:6]
+    rows = state[:, 2:5]
     return np.einsum("kim,im->km", rows, force), np.einsum("kim,im->km", rows, m_lab)
 
 
