@@ -118,8 +118,9 @@ def _tree_params(
         off.append(o if np.any(o) else None)
 
     def nonzero(v: np.ndarray | None) -> tuple[bool, bool, bool]:
-        x, y, z = (False, False, False) if v is None else (bool(np.any(v[k])) for k in range(3))
-        return x, y, z
+        if v is None:
+            return False, False, False
+        return bool(np.any(v[0])), bool(np.any(v[1])), bool(np.any(v[2]))
 
     c = com[dofs].T[:, :, None].copy()
     return TreeParams(
