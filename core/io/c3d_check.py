@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
-from typing import BinaryIO
+from typing import BinaryIO, Literal
 
 from core.errors import C3DError
 
@@ -66,17 +66,22 @@ def _float_param(params: _Params, group: str, name: str, processor: str) -> list
     return [_float(data[i : i + 4], processor) for i in range(0, len(data) - 3, 4)]
 
 
+def _signed_byte(b: int) -> int:
+    return b - 256 if b > 127 else b
+
+
 def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
     """Walk the group/parameter records in data[start:end]; raise C3DError on any overrun."""
     groups: dict[int, str] = {}
     pending: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
+    byteorder: Literal["little", "big"] = "big" if endian == ">" else "little"
     pos = start + 4
     visited = 0
     while True:
         if pos + 2 > end:
             raise C3DError("C3D parameter section is truncated (a record runs past its end)")
-        name_len = struct.unpack("b", data[pos : pos + 1])[0]
-        ident = struct.unpack("b", data[pos + 1 : pos + 2])[0]
+        name_len = _signed_byte(data[pos])
+        ident = _signed_byte(data[pos + 1])
         if name_len == 0:
             break  # some writers end the section with a zero-length record
         name_len = abs(name_len)
@@ -84,7 +89,7 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
         if name_end + 2 > end:
             raise C3DError("C3D parameter section is truncated (a record name runs past its end)")
         name = data[pos + 2 : name_end].decode("latin-1").strip().upper()
-        offset = struct.unpack(f"{endian}h", data[name_end : name_end + 2])[0]
+        offset = int.from_bytes(data[name_end : name_end + 2], byteorder, signed=True)
         body = name_end + 2
         if offset < 0:
             # Offsets are unsigned 16-bit in some writers; treat as such, but they must move forward.
@@ -97,7 +102,7 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
         elif ident > 0:
             if body + 2 > end:
                 raise C3DError(f"C3D parameter {name!r} is truncated")
-            dtype = struct.unpack("b", data[body : body + 1])[0]
+            dtype = _signed_byte(data[body])
             if dtype not in (-1, 1, 2, 4):
                 raise C3DError(f"C3D parameter {name!r} has an invalid data type {dtype}")
             ndims = data[body + 1]
