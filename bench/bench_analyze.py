@@ -38,6 +38,11 @@ DATA = ROOT.parent / "shared" / "data" / "c3d"
 # Subjects for files that store none (MANIFEST: PlugInC3D 66.6 kg derived from PiG's GRF).
 MASS = {"PlugInC3D.c3d": 66.6, "type-2a.c3d": 70.0, "type-4a.c3d": 70.0, "Qualisys.c3d": 70.0,
         "BTS.c3d": 70.0}
+# Knee/ankle widths as a clinician enters them for files with none stored and no medial markers
+# (as tests/app/test_pipeline.py does); without them these files are refused.
+_W = {"knee_width_left_m": 0.10, "knee_width_right_m": 0.10, "ankle_width_left_m": 0.07,
+      "ankle_width_right_m": 0.07}
+WIDTHS = {"type-2a.c3d": _W, "type-4a.c3d": _W}
 
 
 def _timed(fn: Callable[[], object]) -> float:
@@ -56,7 +61,9 @@ def main() -> int:
           "plates + events ms | analyze / bare | variant (4 kg shank) ms |")
     print("|---|---|---|---|---|---|---|---|---|")
     for path in sorted(DATA.glob("*.c3d")):
-        subject = Subject(mass_kg=MASS[path.name]) if path.name in MASS else None
+        subject = (
+            Subject(mass_kg=MASS[path.name], **WIDTHS.get(path.name, {})) if path.name in MASS else None
+        )
         trial = read_c3d(path)
         try:
             result = analyze(trial, subject=subject)
