@@ -419,9 +419,15 @@ def _norm(label: str) -> str:
 
 def default_foot_markers(trial: Trial) -> dict[str, list[str]]:
     """Per side the labels found (markers or segment points) for heel, toe, ankle, in that order."""
-    have = {_norm(lbl): lbl for lbl in trial.markers.labels}
-    have.update({_norm(k): k for k in trial.segment_points if _norm(k) not in have})
-    out: dict[str, list[str]] = {}
+    found = _foot_labels(trial.markers.labels, tuple(trial.segment_points))
+    return {side: list(labels) for side, labels in found.items()}
+
+
+@lru_cache(maxsize=32)
+def _foot_labels(markers: tuple[str, ...], segment_points: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    have = {_norm(lbl): lbl for lbl in markers}
+    have.update({_norm(k): k for k in segment_points if _norm(k) not in have})
+    out: dict[str, tuple[str, ...]] = {}
     for side in ("left", "right"):
         found: list[str] = []
         for role in ("heel", "toe", "ankle"):
@@ -429,7 +435,7 @@ def default_foot_markers(trial: Trial) -> dict[str, list[str]]:
                 if _norm(cand) in have:
                     found.append(have[_norm(cand)])
                     break
-        out[side] = found
+        out[side] = tuple(found)
     return out
 
 
