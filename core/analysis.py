@@ -30,11 +30,12 @@ from core import cycles as cyc
 from core.errors import NoForcePlatesError, ParameterError
 from core.filtering import FilterSpec, lowpass, smooth_derivatives
 from core.forceplates import assign_plates, foot_wrenches
-from core.frames import SegmentPoses, cross, segment_poses
+from core.frames import SegmentPoses, cross, nanmedian_columns, segment_poses
 from core.kinematics import chain_coordinates, clinical_angles
 from core.model import ChainData, build_model
-from core.rnea import joint_moments, joint_powers, joint_reaction_forces, joint_torques, rnea, root_residual
+from core.rnea import joint_moments, rnea, root_residual
 from core.segments import segment_parameters
+from core.spatial import matvec
 from core.trial import Event, Subject, Trial
 
 SCHEMA = "gaitid.result/1"
@@ -297,17 +298,6 @@ def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
     return {k: v for k, v in _local_series(poses).items() if not k.endswith("_toe")}
 
 
-def _nanmedian0(x: np.ndarray) -> np.ndarray:
-    """np.nanmedian(x, axis=0) of a (n, k) array (same values, NaN for an all-NaN column, no warning)."""
-    if x.shape[0] == 0:
-        return np.full(x.shape[1], np.nan)
-    s = np.sort(x, axis=0)  # NaN sorts last
-    count = np.count_nonzero(~np.isnan(x), axis=0)
-    cols = np.arange(x.shape[1])
-    lo, hi = np.maximum((count - 1) // 2, 0), count // 2
-    return np.where(count > 0, (s[lo, cols] + s[hi, cols]) / 2.0, np.nan)
-
-
 def _segment_lengths(
     poses: SegmentPoses, series: Mapping[str, np.ndarray] | None = None
 ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -315,7 +305,7 @@ def _segment_lengths(
 
     series: :func:`_local_series` of ``poses`` when already computed."""
     local = dict(series) if series is not None else _local_series(poses)
-    medians = _nanmedian0(np.concatenate(list(local.values()), axis=1))  # one sort for every series
+    medians = nanmedian_columns(np.concatenate(list(local.values()), axis=1))  # one sort for every series
     offsets = {k: medians[3 * i : 3 * i + 3].copy() for i, k in enumerate(local)}
     lengths: dict[str, float] = {}
     for side in SIDES:
@@ -594,9 +584,10 @@ def _dynamics(
 
     angles_chain = joint_angles_from_q(model, state.q)
     clinical = clinical_angles(angles_chain)
+    omega_lab = matvec(data.rot, data.omega)
     sides: dict[str, SideResult] = {}
     for side in SIDES:
-        sides[side] = _side_outputs(model, data, tau, state, side, clinical, options)
+        sides[side] = _side_outputs(model, data, tau, state, side, clinical, options, omega_lab)
 
     residual_force, residual_moment = root_residual(model, data)
     provenance = {
@@ -639,16 +630,11 @@ def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _planes(m_distal: np.ndarray, side: str, joint: str) -> np.ndarray:
-    """(n, 3) distal-frame moment vector -> [sagittal, frontal, transverse] clinical signs."""
-    return np.stack(
-        [
-            SAGITTAL_SIGN[joint] * m_distal[:, 1],
-            FRONTAL_SIGN[side] * m_distal[:, 0],
-            TRANSVERSE_SIGN[side] * m_distal[:, 2],
-        ],
-        axis=1,
-    )
+def _masked(valid: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x (j, n, ...) with NaN on the frames where valid (n,) is False; a new C-ordered array."""
+    out = np.full(x.shape, np.nan)
+    np.copyto(out, x, where=valid.reshape((1, -1) + (1,) * (x.ndim - 2)))
+    return out
 
 
 def _side_outputs(
@@ -659,30 +645,42 @@ def _side_outputs(
     side: str,
     clinical: Mapping[str, np.ndarray],
     options: AnalysisOptions,
+    omega_lab: np.ndarray,
 ) -> SideResult:
+    """One leg's outputs, its three joints at once. omega_lab: (3, n_bodies, n) rad/s, every
+    body's angular velocity in the lab (``spatial.matvec(data.rot, data.omega)``)."""
     mass = state.mass_kg
     valid = state.base_valid[side] & np.all(np.isfinite(state.q), axis=1)
-    angles: dict[str, np.ndarray] = {}
-    moments: dict[str, np.ndarray] = {}
-    moments_kg: dict[str, np.ndarray] = {}
-    taus: dict[str, np.ndarray] = {}
-    forces: dict[str, np.ndarray] = {}
-    powers: dict[str, np.ndarray] = {}
-    for joint in JOINTS:
-        name = f"{side}_{joint}"
-        angles[joint] = np.asarray(clinical[name])
-        m_internal_distal = joint_moments(model, data, name, frame="distal", convention="internal")
-        planes = _planes(m_internal_distal, side, joint)
-        if options.convention == "external":
-            planes = -planes
-        if options.moment_frame != "distal":
-            vec = joint_moments(model, data, name, frame=options.moment_frame, convention=options.convention)
-            planes = vec  # resolved components (x, y, z) of the requested frame, not clinical planes
-        moments[joint] = np.where(valid[:, None], planes, np.nan)
-        moments_kg[joint] = moments[joint] / mass
-        taus[joint] = np.where(valid[:, None], joint_torques(model, tau, name), np.nan)
-        forces[joint] = np.where(valid[:, None], joint_reaction_forces(model, data, name), np.nan)
-        powers[joint] = np.where(valid, joint_powers(model, data, name) / mass, np.nan)
+    names = [f"{side}_{joint}" for joint in JOINTS]
+    ks = [model.joints.index(name) for name in names]
+    prox = [model.body_index[model.proximal[name]] for name in names]
+    n = valid.shape[0]
+    # internal moments in the distal frame -> clinical planes, (3 joints, n, 3)
+    m_local = data.n_local[:, ks]  # (3 components, 3 joints, n)
+    planes = np.empty((len(JOINTS), n, 3))
+    for j, joint in enumerate(JOINTS):
+        np.multiply(SAGITTAL_SIGN[joint], m_local[1, j], out=planes[j, :, 0])
+        np.multiply(FRONTAL_SIGN[side], m_local[0, j], out=planes[j, :, 1])
+        np.multiply(TRANSVERSE_SIGN[side], m_local[2, j], out=planes[j, :, 2])
+    if options.convention == "external":
+        planes = -planes
+    if options.moment_frame != "distal":
+        # resolved components (x, y, z) of the requested frame, not clinical planes
+        planes = np.stack([joint_moments(model, data, name, frame=options.moment_frame,
+                                         convention=options.convention) for name in names])
+    moments_all = _masked(valid, planes)
+    moments_kg_all = moments_all / mass
+    first = model.joint_index[names[0]].start
+    taus_all = _masked(valid, tau[:, first : first + 9].reshape(n, 3, 3).transpose(1, 0, 2))
+    forces_all = _masked(valid, data.f_lab[:, ks].transpose(1, 2, 0))
+    w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 3 joints, n): ω_distal - ω_proximal, lab
+    powers_all = _masked(valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
+    angles = {joint: np.asarray(clinical[name]) for joint, name in zip(JOINTS, names, strict=True)}
+    moments = {joint: moments_all[j] for j, joint in enumerate(JOINTS)}
+    moments_kg = {joint: moments_kg_all[j] for j, joint in enumerate(JOINTS)}
+    taus = {joint: taus_all[j] for j, joint in enumerate(JOINTS)}
+    forces = {joint: forces_all[j] for j, joint in enumerate(JOINTS)}
+    powers = {joint: powers_all[j] for j, joint in enumerate(JOINTS)}
 
     strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
     offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
@@ -754,19 +752,22 @@ def _cycles(
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
     mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
     sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
-    # kinetics average only the cycles whose every frame had a valid moment
-    stats = {}
-    for use_all in (True, False):
-        use = [m for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
-        if use:
-            stats[use_all] = tuple(split(x) for x in cyc.mean_sd(np.stack(use)))
-        else:  # no cycle: NaN curves, shaped as the cycles' curves (101 points if there is none)
-            nan = np.full((101, curves.shape[1]), np.nan)
-            stats[use_all] = (split(nan), split(nan)) if out else (
-                {key: {j: np.full(101, np.nan) for j in group} for key, group in groups.items()},) * 2
-    for key in groups:
-        m_sd = stats[key == "angles_deg"]
-        mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
+    # angles average every cycle, kinetics only the cycles whose every frame had a valid moment;
+    # each set's mean and SD over its own columns only (angles first in ``curves``)
+    n_ang = sum(hi - lo for key, _, lo, hi, _ in layout if key == "angles_deg")
+    if out:
+        parts = []
+        for use_all, lo, hi in ((True, 0, n_ang), (False, n_ang, curves.shape[1])):
+            use = [m[:, lo:hi] for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
+            nan = np.full((101, hi - lo), np.nan)  # no cycle: NaN curves, shaped as the cycles' curves
+            parts.append(cyc.mean_sd(np.stack(use)) if use else (nan, nan))
+        m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
+        for key in groups:
+            mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
+    else:  # no cycle at all: 101 NaN points per curve
+        for key, group in groups.items():
+            mean[key] = {j: np.full(101, np.nan) for j in group}
+            sd[key] = {j: np.full(101, np.nan) for j in group}
     return out, mean, sd
 
 

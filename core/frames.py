@@ -164,6 +164,17 @@ def norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y + z * z)
 
 
+def nanmedian_columns(x: np.ndarray) -> np.ndarray:
+    """np.nanmedian(x, axis=0) of a (n, k) array (same values, NaN for an all-NaN column, no warning)."""
+    if x.shape[0] == 0:
+        return np.full(x.shape[1], np.nan)
+    s = np.sort(x, axis=0)  # NaN sorts last
+    count = np.count_nonzero(~np.isnan(x), axis=0)
+    cols = np.arange(x.shape[1])
+    lo, hi = np.maximum((count - 1) // 2, 0), count // 2
+    return np.where(count > 0, (s[lo, cols] + s[hi, cols]) / 2.0, np.nan)
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     n = norm(v)
     with np.errstate(invalid="ignore", divide="ignore"):

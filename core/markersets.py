@@ -30,7 +30,7 @@ from functools import lru_cache
 import numpy as np
 
 from core.errors import MissingMarkersError, ParameterError
-from core.frames import Pose, SegmentPoses, cross, frame_from_z_y, norm
+from core.frames import Pose, SegmentPoses, cross, frame_from_z_y, nanmedian_columns, norm
 from core.trial import Subject, Trial
 
 MARKER_DIAMETER_DEFAULT_M = 0.014  # Plug-in Gait's default marker diameter
@@ -249,10 +249,15 @@ def check_markers(m: _Named | Mapping[str, np.ndarray], *, static: bool = False)
         raise MissingMarkersError(missing)
 
 
-def _median_norm(v: np.ndarray) -> float:
-    d = norm(v)[:, 0]
-    d = d[np.isfinite(d)]
-    return float(np.median(d)) if d.size else float("nan")
+def _median_norms(
+    m: _Named | Mapping[str, np.ndarray], pairs: Sequence[tuple[str, str]]
+) -> dict[tuple[str, str], float]:
+    """Median over the finite frames of |m[a] - m[b]| per pair (a, b), m; NaN when never finite.
+    One sort for every pair (np.median's values)."""
+    if not pairs:
+        return {}
+    d = np.concatenate([norm(m[a] - m[b]) for a, b in pairs], axis=1)
+    return dict(zip(pairs, nanmedian_columns(d).tolist(), strict=True))
 
 
 def _merged_subject(trial: Trial, subject: Subject | None) -> Subject:
@@ -284,6 +289,13 @@ def anthropometrics(
     """
     val: dict[str, float] = {}
     assumed: dict[str, float] = {}
+    leg_from_markers = subject.height_m is None or subject.height_m == 0  # as _positive reads it
+    pairs = [("LASI", "RASI")]
+    for _, s, _ in SIDES:
+        if leg_from_markers:
+            pairs += [(s + "ASI", s + "KNE"), (s + "KNE", s + "ANK")]
+        pairs += [(s + lat, s + med) for lat, med in (("KNE", "KNM"), ("ANK", "MED")) if s + med in m]
+    median = _median_norms(m, pairs)
 
     def put(key: str, given: float | None, default: float | None) -> None:
         if given is not None:
@@ -293,20 +305,20 @@ def anthropometrics(
 
     d = _positive(subject.marker_diameter_m, "marker_diameter_m")
     put("marker_diameter_m", d, MARKER_DIAMETER_DEFAULT_M)
-    put("inter_asis_m", _positive(subject.inter_asis_m, "inter_asis_m"), _median_norm(m["LASI"] - m["RASI"]))
+    put("inter_asis_m", _positive(subject.inter_asis_m, "inter_asis_m"), median["LASI", "RASI"])
     height = _positive(subject.height_m, "height_m")
     for side, s, _ in SIDES:
         given = _positive(getattr(subject, f"leg_length_{side}_m"), f"leg_length_{side}_m")
         if height is not None:
             default = LEG_LENGTH_PER_HEIGHT * height
         else:
-            default = _median_norm(m[s + "ASI"] - m[s + "KNE"]) + _median_norm(m[s + "KNE"] - m[s + "ANK"])
+            default = median[s + "ASI", s + "KNE"] + median[s + "KNE", s + "ANK"]
         put(f"leg_length_{side}_m", given, default)
         for part, lateral, medial in (("knee", s + "KNE", s + "KNM"), ("ankle", s + "ANK", s + "MED")):
             key = f"{part}_width_{side}_m"
             w = _positive(getattr(subject, key), key)
             if medial in m:
-                measured = _median_norm(m[lateral] - m[medial]) - val["marker_diameter_m"]
+                measured = median[lateral, medial] - val["marker_diameter_m"]
                 if w is None or not np.isfinite(measured):
                     put(key, None, measured)
                 else:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -159,7 +160,6 @@ class ChainModel:
     joint_index: Mapping[str, slice]
     body_index: Mapping[str, int]
     body_dof: Mapping[str, int]
-    legs: LegParams = field(repr=False, compare=False)
     tree: TreeParams = field(repr=False, compare=False)
     joints: tuple[str, ...] = JOINTS
     bodies: tuple[str, ...] = BODIES
@@ -168,6 +168,12 @@ class ChainModel:
     @property
     def nq(self) -> int:
         return len(self.dof_names)
+
+    @cached_property
+    def legs(self) -> LegParams:
+        """The legs' parameters per leg dof (only the per-dof appendix recursion uses them; built on
+        first use)."""
+        return _leg_params(self.offsets, self.mass, self.com, self.inertia)
 
     @property
     def total_mass_kg(self) -> float:
@@ -204,9 +210,17 @@ def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.n
     scale = max(1.0, float(np.abs(inertia).max()))
     if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be symmetric")
-    if np.linalg.eigvalsh(inertia).min() < -1e-12 * scale:
-        raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be positive semi-definite")
     return mass, com, 0.5 * (inertia + inertia.T)
+
+
+def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray) -> None:
+    """Every (3, 3) tensor of ``inertia`` (n_bodies, 3, 3) kg·m² (symmetric) positive semi-definite:
+    one batched eigenvalue call; the first failing body is named."""
+    scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
+    bad = np.linalg.eigvalsh(inertia).min(axis=1) < -1e-12 * scale
+    if bad.any():
+        seg = bodies[int(np.argmax(bad))]
+        raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be positive semi-definite")
 
 
 def build_model(
@@ -254,6 +268,7 @@ def build_model(
     inertia = np.zeros((nq, 3, 3))
     for body, dof in body_dof.items():
         mass[dof], com[dof], inertia[dof] = _check_inertia(body, inertias[body])
+    _check_psd(tuple(body_dof), inertia[list(body_dof.values())])
     offsets_arr = np.array(offs)
     for arr in (offsets_arr, mass, com, inertia):
         arr.setflags(write=False)
@@ -270,7 +285,6 @@ def build_model(
         joint_index=MappingProxyType(joint_index),
         body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
         body_dof=MappingProxyType(body_dof),
-        legs=_leg_params(offsets_arr, mass, com, inertia),
         tree=_tree_params(body_dof, offsets_arr, mass, com, inertia),
     )
 
