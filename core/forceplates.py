@@ -481,13 +481,6 @@ def _dist_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
 
 
-def _inside(plate: ForcePlate, xy: np.ndarray, margin: float) -> np.ndarray:
-    """``(...)`` True where points xy ``(..., 2)`` lie inside the plate outline grown by ``margin`` (m)."""
-    lo = plate.corners[:, :2].min(axis=0) - margin
-    hi = plate.corners[:, :2].max(axis=0) + margin
-    return ((xy >= lo) & (xy <= hi)).all(axis=-1)
-
-
 def assign_plates(
     trial: Trial,
     *,
@@ -548,6 +541,14 @@ def _percentile(v: np.ndarray, q: float) -> float:
     return float(part[i] + (pos - i) * (part[j] - part[i]))
 
 
+def _median_finite(d: np.ndarray) -> float:
+    """``np.nanmedian`` of a 1-D array, inf when no value is finite."""
+    finite = np.isfinite(d)
+    if finite.all():
+        return float(np.median(d))
+    return float(np.median(d[finite])) if finite.any() else np.inf
+
+
 def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
     """(n, k) True where a landmark is on the ground: within ``LOW_M`` of its own lowest level
     (5th percentile) and moving slower than ``GROUND_SPEED_M_S`` horizontally (a swinging toe
@@ -575,21 +576,27 @@ def _assign_one(
     owners: list[str] = []
     involved: set[str] = set()
     problems: list[str] = []
-    # per side and frame: a grounded landmark inside the outline; per side, landmark and frame: the
-    # heel or toe grounded but off the outline grown by the margin
-    over = {side: (low[side] & _inside(plate, pts[:, :, :2], 0.0)).any(axis=1) for side, pts in feet.items()}
+    # outline tests on the contact frames only (nothing else reads them)
+    lo = plate.corners[:, :2].min(axis=0)
+    hi = plate.corners[:, :2].max(axis=0)
     margin = OFF_PLATE_MARGIN_M
-    off = {side: low[side][:, :2] & ~_inside(plate, pts[:, :2, :2], margin) for side, pts in feet.items()}
     for a, b in contacts:
         cop = w.cop[a:b, :2]
         dist: dict[str, np.ndarray] = {}
         on: dict[str, int] = {}
+        off: dict[str, bool] = {}
         for side, pts in feet.items():
             seg = pts[a:b, :, :2]
             heel, toe = seg[:, 0], seg[:, 1] if seg.shape[1] > 1 else seg[:, 0]
             dist[side] = _dist_to_segment(cop, heel, toe)
-            on[side] = int(over[side][a:b].sum())
-        med = {s: float(np.nanmedian(d)) if np.isfinite(d).any() else np.inf for s, d in dist.items()}
+            grounded = low[side][a:b]
+            # frames with a grounded landmark inside the outline; the heel or toe grounded but off
+            # the outline grown by the margin
+            on[side] = int((grounded & ((seg >= lo) & (seg <= hi)).all(axis=-1)).any(axis=1).sum())
+            heel_toe = seg[:, :2]
+            off[side] = bool((grounded[:, :2] & ~((heel_toe >= lo - margin) & (heel_toe <= hi + margin))
+                              .all(axis=-1)).any())
+        med = {s: _median_finite(d) for s, d in dist.items()}
         owner = min(med, key=lambda s: med[s])
         if not np.isfinite(med[owner]) or med[owner] > FOOT_COP_MAX_M:
             problems.append(f"no foot near the centre of pressure (frames {a}-{b - 1})")
@@ -601,7 +608,7 @@ def _assign_one(
             if other != owner and on[other] >= SHARED_MIN_FRAMES:
                 problems.append(f"touched by both feet (frames {a}-{b - 1})")
                 involved.add(other)
-        if off[owner][a:b].any():
+        if off[owner]:
             problems.append(f"{owner} foot partly off the plate (frames {a}-{b - 1})")
     if len(set(owners)) > 1:
         problems.append("contacts by different feet")
