@@ -173,14 +173,20 @@ def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
     return up
 
 
-def _forward_from_markers(pos: np.ndarray, labels: list[str], up: np.ndarray) -> np.ndarray:
-    """Walking direction: horizontal travel of the pelvis (or all-marker) centroid, snapped to an axis."""
+def _forward_from_markers(
+    pos: np.ndarray, labels: list[str], up: np.ndarray, cols: list[int] | None = None
+) -> np.ndarray:
+    """Walking direction: horizontal travel of the pelvis (or all-marker) centroid, snapped to an axis.
+
+    pos: (n_frames, n, 3) file frame; labels: of the markers, which are ``pos[:, cols]`` (None:
+    every column of pos)."""
+    cols = list(range(pos.shape[1])) if cols is None else cols
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
     wanted = {p.replace(" ", "").replace("_", "") for p in _PELVIS}
-    sel = [i for i, n in enumerate(norm) if n in wanted]
+    sel = [cols[i] for i, n in enumerate(norm) if n in wanted]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        c = np.nanmean(pos[:, sel or slice(None), :], axis=1)
+        c = np.nanmean(pos[:, sel or cols, :], axis=1)
     ok = np.flatnonzero(np.isfinite(c).all(axis=1))
     horizontal = [k for k in range(3) if up[k] == 0]
     default = np.zeros(3)
@@ -205,15 +211,30 @@ def _points(c: Any, params: Any) -> tuple[list[str], np.ndarray]:
     labels += [""] * (n_points - len(labels))
     units = (_strings(params, "POINT", "UNITS") or ["mm"])[0].lower()
     factor = _LENGTH.get(units, 1e-3)
-    xyz = np.transpose(pts[:3], (2, 1, 0)) * factor
+    p3 = pts[:3] * factor  # (3, n_points, n_frames), contiguous: each coordinate a plane
     res = c["data"]["meta_points"].get("residuals")
-    missing = np.all(xyz == 0.0, axis=2)
+    missing = (p3[0] == 0.0) & (p3[1] == 0.0) & (p3[2] == 0.0)  # (n_points, n_frames)
     if res is not None:
         r = np.asarray(res, dtype=float)
-        if r.ndim == 3 and r.shape[1:] == (n_points, xyz.shape[0]):
-            missing |= (r[0] < 0).T
-    xyz[missing] = np.nan
-    return labels, xyz
+        if r.ndim == 3 and r.shape[1:] == (n_points, p3.shape[2]):
+            missing |= r[0] < 0
+    np.copyto(p3, np.nan, where=missing)
+    return labels, p3.transpose(2, 1, 0)
+
+
+def _rotated(xyz: np.ndarray, cols: list[int], R: np.ndarray) -> np.ndarray:
+    """(n_frames, len(cols), 3) C-ordered ``xyz[:, cols, :] @ R.T``; xyz (n_frames, n_points, 3) the
+    transposed view :func:`_points` returns. The lab rotation is a signed permutation of the file
+    axes: then each lab axis is one file plane times +-1, the same values as the product."""
+    perm = np.argmax(np.abs(R), axis=1)
+    sign = R[np.arange(3), perm]
+    if not (np.all(np.abs(sign) == 1.0) and np.count_nonzero(R) == 3):
+        return xyz[:, cols, :] @ R.T
+    planes = xyz.transpose(2, 1, 0)  # (3, n_points, n_frames)
+    out = np.empty((xyz.shape[0], len(cols), 3))
+    for i in range(3):
+        np.multiply(planes[perm[i]][cols].T, sign[i], out=out[:, :, i])
+    return out
 
 
 def _analog(c: Any, params: Any, point_rate: float, n_frames: int) -> Analog | None:
@@ -484,8 +505,7 @@ def read_c3d(
             marker_idx.append(i)
     if not marker_idx:
         raise MissingDataError("the C3D file has no markers")
-    mpos = xyz[:, marker_idx, :]
-    if not np.isfinite(mpos).any():
+    if not any(np.isfinite(xyz[:, i, :]).any() for i in marker_idx):
         raise MissingDataError("every marker is missing (NaN) in every frame")
     mlabels = [unique[i] for i in marker_idx]
 
@@ -519,8 +539,11 @@ def read_c3d(
             d, peak = push_direction(fm[:: analog.samples_per_frame, 0:3], corners=p["corners"])
             if peak > 4 * cop_threshold_n:
                 push += d * peak
-        up = _snap(push) if np.linalg.norm(push) > 0 else _vertical_from_markers(mpos, mlabels)
-    forward = _forward_from_markers(mpos, mlabels, up)
+        if np.linalg.norm(push) > 0:
+            up = _snap(push)
+        else:
+            up = _vertical_from_markers(xyz[:, marker_idx, :], mlabels)
+    forward = _forward_from_markers(xyz, mlabels, up, marker_idx)
     R = lab_rotation(up, forward)
 
     plates: list[ForcePlate] = []
@@ -548,7 +571,8 @@ def read_c3d(
         return v if identity else v @ R.T
 
     identity = bool(np.array_equal(R, np.eye(3)))
-    markers = Markers(labels=tuple(mlabels), positions=to_lab(mpos), rate_hz=rate, first_frame=first_frame)
+    markers = Markers(labels=tuple(mlabels), positions=_rotated(xyz, marker_idx, R), rate_hz=rate,
+                      first_frame=first_frame)
     segment_points = {unique[i]: to_lab(xyz[:, i, :]) for i in seg_idx}
     outputs: dict[str, ModelOutput] = {}
     raw_pts = np.transpose(np.asarray(c["data"]["points"], dtype=float)[:3], (2, 1, 0))  # a view
