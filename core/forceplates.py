@@ -28,6 +28,7 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import firwin, kaiserord, resample_poly
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
@@ -280,8 +281,9 @@ def plates_at_points(
     out = [_unloaded(n_frames) for _ in local]
     if not used:
         return out
-    decimated = [decimate_to_frames(local[k], samples_per_frame, point_rate, spec)[:n_frames] for k in used]
-    both = decimated[0] if len(used) == 1 else np.hstack(decimated)
+    # one FIR pass over every used plate's channels (the filter works per column)
+    both = decimate_to_frames(local[used[0]] if len(used) == 1 else np.hstack([local[k] for k in used]),
+                              samples_per_frame, point_rate, spec)[:n_frames]
     if spec.method != "none":
         both = lowpass(both, point_rate, spec)
     for j, k in enumerate(used):
@@ -351,7 +353,25 @@ def decimate_to_frames(
         return np.asarray(x[::samples_per_frame], dtype=float)
     passband = min(2.0 * spec.cutoff_hz, 0.4 * point_rate_hz)
     h = antialias_taps(samples_per_frame, point_rate_hz, passband)
-    return np.asarray(resample_poly(x, 1, samples_per_frame, axis=0, window=h, padtype="line"))
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2 or a.shape[0] < 2:
+        return np.asarray(resample_poly(a, 1, samples_per_frame, axis=0, window=h, padtype="line"))
+    return _fir_at_frames(a, h, samples_per_frame)
+
+
+def _fir_at_frames(x: np.ndarray, h: np.ndarray, step: int) -> np.ndarray:
+    """``(ceil(m / step), k)``: the zero-phase FIR h (odd length) at samples 0, step, 2 step, ... of
+    x ``(m, k)``, m >= 2, x extended beyond its ends along the line through its first and last
+    samples: ``resample_poly(x, 1, step, axis=0, window=h, padtype="line")`` to rounding (its
+    polyphase filter computes every output; here one product of the strided windows with h)."""
+    m = x.shape[0]
+    half = (h.size - 1) // 2
+    n_out = -(-m // step)
+    k = np.arange(1.0, half + 1.0)[:, None]
+    slope = (x[-1] - x[0]) / (m - 1)
+    padded = np.concatenate([x[0] - k[::-1] * slope, x, x[-1] + k * slope])
+    windows = sliding_window_view(padded, h.size, axis=0)[: (n_out - 1) * step + 1 : step]  # (n_out, k, h)
+    return np.asarray(windows @ h)
 
 
 def push_direction(f_local: np.ndarray, *, corners: np.ndarray) -> tuple[np.ndarray, float]:
