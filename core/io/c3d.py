@@ -80,12 +80,66 @@ def _precheck(data: bytes, size: int | None = None) -> None:
 
 def _ezc3d_read(ezc3d: Any, name: str) -> Any:
     try:
-        return ezc3d.c3d(name)
+        return _lean_c3d(ezc3d, name)
     except CoreError:
         raise
     except Exception as exc:  # ezc3d raises RuntimeError/ValueError/IndexError/MemoryError...
         msg = str(exc).strip() or type(exc).__name__
         raise C3DError(f"not a readable C3D file: {msg}") from exc
+
+
+def _lean_c3d(ezc3d: Any, name: str) -> dict[str, Any]:
+    """What ``ezc3d.c3d(name)`` holds that read_c3d uses, from the same C++ reader and with the
+    same values: header rates and first frame, points, residuals, analogs and the parameters
+    (converted per group on first access, as ``ezc3d.c3d`` converts them). The camera masks, the
+    rotations and the groups nothing asks for are never converted."""
+    sw = ezc3d.ezc3d
+    c = sw.c3d(name, sw.Options(keepParametersTrailingSpaces=False, ignoreBadFormatting=False))
+    h = c.header()
+    rate, spf = h.frameRate(), h.nbAnalogByFrame()
+    return {
+        "header": {"points": {"frame_rate": rate, "first_frame": h.firstFrame()},
+                   "analogs": {"frame_rate": spf * rate}},
+        "parameters": _Parameters(sw, c),
+        "data": {"points": c.get_points(), "meta_points": {"residuals": c.get_point_residuals()},
+                 "analogs": c.get_analogs()},
+    }
+
+
+class _Parameters:
+    """Group name -> {parameter name -> {"value": ...}} like ``ezc3d.c3d(...)["parameters"]``;
+    a group's parameters are converted when the group is first looked up (KeyError if absent)."""
+
+    def __init__(self, sw: Any, c: Any) -> None:
+        self._sw, self._c, self._params = sw, c, c.parameters()  # c keeps the parameters alive
+        self._index: dict[str, list[int]] = {}
+        for i in range(self._params.nbGroups()):
+            self._index.setdefault(self._params.group(i).name(), []).append(i)
+        self._groups: dict[str, dict[str, Any]] = {}
+
+    def __getitem__(self, group: str) -> dict[str, Any]:
+        out = self._groups.get(group)
+        if out is None:
+            out = {}
+            for i in self._index[group]:
+                for p in self._params.group(i).parameters():
+                    out[p.name()] = {"value": _parameter_value(self._sw, p)}
+            self._groups[group] = out
+        return out
+
+
+def _parameter_value(sw: Any, p: Any) -> Any:
+    """A parameter's value exactly as ``ezc3d.c3d`` converts it (arrays in Fortran order, strings)."""
+    t = p.type()
+    if t == sw.BYTE:
+        return np.array(p.valuesAsByte(), dtype="int").reshape(p.dimension(), order="F")
+    if t == sw.INT:
+        return np.array(p.valuesAsInt(), dtype="int").reshape(p.dimension(), order="F")
+    if t == sw.FLOAT:
+        return np.array(p.valuesAsDouble()).reshape(p.dimension(), order="F")
+    if t == sw.CHAR:
+        return list(p.valuesAsString())
+    raise C3DError("not a readable C3D file: parameter data type not recognized")
 
 
 def _value(params: Any, group: str, name: str, default: Any = None) -> Any:
