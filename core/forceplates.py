@@ -28,6 +28,7 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import firwin, kaiserord, resample_poly
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
@@ -280,8 +281,9 @@ def plates_at_points(
     out = [_unloaded(n_frames) for _ in local]
     if not used:
         return out
-    decimated = [decimate_to_frames(local[k], samples_per_frame, point_rate, spec)[:n_frames] for k in used]
-    both = decimated[0] if len(used) == 1 else np.hstack(decimated)
+    # one FIR pass over every used plate's channels (the filter works per column)
+    both = decimate_to_frames(local[used[0]] if len(used) == 1 else np.hstack([local[k] for k in used]),
+                              samples_per_frame, point_rate, spec)[:n_frames]
     if spec.method != "none":
         both = lowpass(both, point_rate, spec)
     for j, k in enumerate(used):
@@ -351,7 +353,25 @@ def decimate_to_frames(
         return np.asarray(x[::samples_per_frame], dtype=float)
     passband = min(2.0 * spec.cutoff_hz, 0.4 * point_rate_hz)
     h = antialias_taps(samples_per_frame, point_rate_hz, passband)
-    return np.asarray(resample_poly(x, 1, samples_per_frame, axis=0, window=h, padtype="line"))
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2 or a.shape[0] < 2:
+        return np.asarray(resample_poly(a, 1, samples_per_frame, axis=0, window=h, padtype="line"))
+    return _fir_at_frames(a, h, samples_per_frame)
+
+
+def _fir_at_frames(x: np.ndarray, h: np.ndarray, step: int) -> np.ndarray:
+    """``(ceil(m / step), k)``: the zero-phase FIR h (odd length) at samples 0, step, 2 step, ... of
+    x ``(m, k)``, m >= 2, x extended beyond its ends along the line through its first and last
+    samples: ``resample_poly(x, 1, step, axis=0, window=h, padtype="line")`` to rounding (its
+    polyphase filter computes every output; here one product of the strided windows with h)."""
+    m = x.shape[0]
+    half = (h.size - 1) // 2
+    n_out = -(-m // step)
+    k = np.arange(1.0, half + 1.0)[:, None]
+    slope = (x[-1] - x[0]) / (m - 1)
+    padded = np.concatenate([x[0] - k[::-1] * slope, x, x[-1] + k * slope])
+    windows = sliding_window_view(padded, h.size, axis=0)[: (n_out - 1) * step + 1 : step]  # (n_out, k, h)
+    return np.asarray(windows @ h)
 
 
 def push_direction(f_local: np.ndarray, *, corners: np.ndarray) -> tuple[np.ndarray, float]:
@@ -481,13 +501,6 @@ def _dist_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
 
 
-def _inside(plate: ForcePlate, xy: np.ndarray, margin: float) -> np.ndarray:
-    """``(...)`` True where points xy ``(..., 2)`` lie inside the plate outline grown by ``margin`` (m)."""
-    lo = plate.corners[:, :2].min(axis=0) - margin
-    hi = plate.corners[:, :2].max(axis=0) + margin
-    return ((xy >= lo) & (xy <= hi)).all(axis=-1)
-
-
 def assign_plates(
     trial: Trial,
     *,
@@ -548,6 +561,14 @@ def _percentile(v: np.ndarray, q: float) -> float:
     return float(part[i] + (pos - i) * (part[j] - part[i]))
 
 
+def _median_finite(d: np.ndarray) -> float:
+    """``np.nanmedian`` of a 1-D array, inf when no value is finite."""
+    finite = np.isfinite(d)
+    if finite.all():
+        return float(np.median(d))
+    return float(np.median(d[finite])) if finite.any() else np.inf
+
+
 def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
     """(n, k) True where a landmark is on the ground: within ``LOW_M`` of its own lowest level
     (5th percentile) and moving slower than ``GROUND_SPEED_M_S`` horizontally (a swinging toe
@@ -575,21 +596,27 @@ def _assign_one(
     owners: list[str] = []
     involved: set[str] = set()
     problems: list[str] = []
-    # per side and frame: a grounded landmark inside the outline; per side, landmark and frame: the
-    # heel or toe grounded but off the outline grown by the margin
-    over = {side: (low[side] & _inside(plate, pts[:, :, :2], 0.0)).any(axis=1) for side, pts in feet.items()}
+    # outline tests on the contact frames only (nothing else reads them)
+    lo = plate.corners[:, :2].min(axis=0)
+    hi = plate.corners[:, :2].max(axis=0)
     margin = OFF_PLATE_MARGIN_M
-    off = {side: low[side][:, :2] & ~_inside(plate, pts[:, :2, :2], margin) for side, pts in feet.items()}
     for a, b in contacts:
         cop = w.cop[a:b, :2]
         dist: dict[str, np.ndarray] = {}
         on: dict[str, int] = {}
+        off: dict[str, bool] = {}
         for side, pts in feet.items():
             seg = pts[a:b, :, :2]
             heel, toe = seg[:, 0], seg[:, 1] if seg.shape[1] > 1 else seg[:, 0]
             dist[side] = _dist_to_segment(cop, heel, toe)
-            on[side] = int(over[side][a:b].sum())
-        med = {s: float(np.nanmedian(d)) if np.isfinite(d).any() else np.inf for s, d in dist.items()}
+            grounded = low[side][a:b]
+            # frames with a grounded landmark inside the outline; the heel or toe grounded but off
+            # the outline grown by the margin
+            on[side] = int((grounded & ((seg >= lo) & (seg <= hi)).all(axis=-1)).any(axis=1).sum())
+            heel_toe = seg[:, :2]
+            off[side] = bool((grounded[:, :2] & ~((heel_toe >= lo - margin) & (heel_toe <= hi + margin))
+                              .all(axis=-1)).any())
+        med = {s: _median_finite(d) for s, d in dist.items()}
         owner = min(med, key=lambda s: med[s])
         if not np.isfinite(med[owner]) or med[owner] > FOOT_COP_MAX_M:
             problems.append(f"no foot near the centre of pressure (frames {a}-{b - 1})")
@@ -601,7 +628,7 @@ def _assign_one(
             if other != owner and on[other] >= SHARED_MIN_FRAMES:
                 problems.append(f"touched by both feet (frames {a}-{b - 1})")
                 involved.add(other)
-        if off[owner][a:b].any():
+        if off[owner]:
             problems.append(f"{owner} foot partly off the plate (frames {a}-{b - 1})")
     if len(set(owners)) > 1:
         problems.append("contacts by different feet")

@@ -80,12 +80,66 @@ def _precheck(data: bytes, size: int | None = None) -> None:
 
 def _ezc3d_read(ezc3d: Any, name: str) -> Any:
     try:
-        return ezc3d.c3d(name)
+        return _lean_c3d(ezc3d, name)
     except CoreError:
         raise
     except Exception as exc:  # ezc3d raises RuntimeError/ValueError/IndexError/MemoryError...
         msg = str(exc).strip() or type(exc).__name__
         raise C3DError(f"not a readable C3D file: {msg}") from exc
+
+
+def _lean_c3d(ezc3d: Any, name: str) -> dict[str, Any]:
+    """What ``ezc3d.c3d(name)`` holds that read_c3d uses, from the same C++ reader and with the
+    same values: header rates and first frame, points, residuals, analogs and the parameters
+    (converted per group on first access, as ``ezc3d.c3d`` converts them). The camera masks, the
+    rotations and the groups nothing asks for are never converted."""
+    sw = ezc3d.ezc3d
+    c = sw.c3d(name, sw.Options(keepParametersTrailingSpaces=False, ignoreBadFormatting=False))
+    h = c.header()
+    rate, spf = h.frameRate(), h.nbAnalogByFrame()
+    return {
+        "header": {"points": {"frame_rate": rate, "first_frame": h.firstFrame()},
+                   "analogs": {"frame_rate": spf * rate}},
+        "parameters": _Parameters(sw, c),
+        "data": {"points": c.get_points(), "meta_points": {"residuals": c.get_point_residuals()},
+                 "analogs": c.get_analogs()},
+    }
+
+
+class _Parameters:
+    """Group name -> {parameter name -> {"value": ...}} like ``ezc3d.c3d(...)["parameters"]``;
+    a group's parameters are converted when the group is first looked up (KeyError if absent)."""
+
+    def __init__(self, sw: Any, c: Any) -> None:
+        self._sw, self._c, self._params = sw, c, c.parameters()  # c keeps the parameters alive
+        self._index: dict[str, list[int]] = {}
+        for i in range(self._params.nbGroups()):
+            self._index.setdefault(self._params.group(i).name(), []).append(i)
+        self._groups: dict[str, dict[str, Any]] = {}
+
+    def __getitem__(self, group: str) -> dict[str, Any]:
+        out = self._groups.get(group)
+        if out is None:
+            out = {}
+            for i in self._index[group]:
+                for p in self._params.group(i).parameters():
+                    out[p.name()] = {"value": _parameter_value(self._sw, p)}
+            self._groups[group] = out
+        return out
+
+
+def _parameter_value(sw: Any, p: Any) -> Any:
+    """A parameter's value exactly as ``ezc3d.c3d`` converts it (arrays in Fortran order, strings)."""
+    t = p.type()
+    if t == sw.BYTE:
+        return np.array(p.valuesAsByte(), dtype="int").reshape(p.dimension(), order="F")
+    if t == sw.INT:
+        return np.array(p.valuesAsInt(), dtype="int").reshape(p.dimension(), order="F")
+    if t == sw.FLOAT:
+        return np.array(p.valuesAsDouble()).reshape(p.dimension(), order="F")
+    if t == sw.CHAR:
+        return list(p.valuesAsString())
+    raise C3DError("not a readable C3D file: parameter data type not recognized")
 
 
 def _value(params: Any, group: str, name: str, default: Any = None) -> Any:
@@ -173,14 +227,20 @@ def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
     return up
 
 
-def _forward_from_markers(pos: np.ndarray, labels: list[str], up: np.ndarray) -> np.ndarray:
-    """Walking direction: horizontal travel of the pelvis (or all-marker) centroid, snapped to an axis."""
+def _forward_from_markers(
+    pos: np.ndarray, labels: list[str], up: np.ndarray, cols: list[int] | None = None
+) -> np.ndarray:
+    """Walking direction: horizontal travel of the pelvis (or all-marker) centroid, snapped to an axis.
+
+    pos: (n_frames, n, 3) file frame; labels: of the markers, which are ``pos[:, cols]`` (None:
+    every column of pos)."""
+    cols = list(range(pos.shape[1])) if cols is None else cols
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
     wanted = {p.replace(" ", "").replace("_", "") for p in _PELVIS}
-    sel = [i for i, n in enumerate(norm) if n in wanted]
+    sel = [cols[i] for i, n in enumerate(norm) if n in wanted]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        c = np.nanmean(pos[:, sel or slice(None), :], axis=1)
+        c = np.nanmean(pos[:, sel or cols, :], axis=1)
     ok = np.flatnonzero(np.isfinite(c).all(axis=1))
     horizontal = [k for k in range(3) if up[k] == 0]
     default = np.zeros(3)
@@ -205,15 +265,30 @@ def _points(c: Any, params: Any) -> tuple[list[str], np.ndarray]:
     labels += [""] * (n_points - len(labels))
     units = (_strings(params, "POINT", "UNITS") or ["mm"])[0].lower()
     factor = _LENGTH.get(units, 1e-3)
-    xyz = np.transpose(pts[:3], (2, 1, 0)) * factor
+    p3 = pts[:3] * factor  # (3, n_points, n_frames), contiguous: each coordinate a plane
     res = c["data"]["meta_points"].get("residuals")
-    missing = np.all(xyz == 0.0, axis=2)
+    missing = (p3[0] == 0.0) & (p3[1] == 0.0) & (p3[2] == 0.0)  # (n_points, n_frames)
     if res is not None:
         r = np.asarray(res, dtype=float)
-        if r.ndim == 3 and r.shape[1:] == (n_points, xyz.shape[0]):
-            missing |= (r[0] < 0).T
-    xyz[missing] = np.nan
-    return labels, xyz
+        if r.ndim == 3 and r.shape[1:] == (n_points, p3.shape[2]):
+            missing |= r[0] < 0
+    np.copyto(p3, np.nan, where=missing)
+    return labels, p3.transpose(2, 1, 0)
+
+
+def _rotated(xyz: np.ndarray, cols: list[int], R: np.ndarray) -> np.ndarray:
+    """(n_frames, len(cols), 3) C-ordered ``xyz[:, cols, :] @ R.T``; xyz (n_frames, n_points, 3) the
+    transposed view :func:`_points` returns. The lab rotation is a signed permutation of the file
+    axes: then each lab axis is one file plane times +-1, the same values as the product."""
+    perm = np.argmax(np.abs(R), axis=1)
+    sign = R[np.arange(3), perm]
+    if not (np.all(np.abs(sign) == 1.0) and np.count_nonzero(R) == 3):
+        return xyz[:, cols, :] @ R.T
+    planes = xyz.transpose(2, 1, 0)  # (3, n_points, n_frames)
+    out = np.empty((xyz.shape[0], len(cols), 3))
+    for i in range(3):
+        np.multiply(planes[perm[i]][cols].T, sign[i], out=out[:, :, i])
+    return out
 
 
 def _analog(c: Any, params: Any, point_rate: float, n_frames: int) -> Analog | None:
@@ -484,8 +559,7 @@ def read_c3d(
             marker_idx.append(i)
     if not marker_idx:
         raise MissingDataError("the C3D file has no markers")
-    mpos = xyz[:, marker_idx, :]
-    if not np.isfinite(mpos).any():
+    if not any(np.isfinite(xyz[:, i, :]).any() for i in marker_idx):
         raise MissingDataError("every marker is missing (NaN) in every frame")
     mlabels = [unique[i] for i in marker_idx]
 
@@ -519,8 +593,11 @@ def read_c3d(
             d, peak = push_direction(fm[:: analog.samples_per_frame, 0:3], corners=p["corners"])
             if peak > 4 * cop_threshold_n:
                 push += d * peak
-        up = _snap(push) if np.linalg.norm(push) > 0 else _vertical_from_markers(mpos, mlabels)
-    forward = _forward_from_markers(mpos, mlabels, up)
+        if np.linalg.norm(push) > 0:
+            up = _snap(push)
+        else:
+            up = _vertical_from_markers(xyz[:, marker_idx, :], mlabels)
+    forward = _forward_from_markers(xyz, mlabels, up, marker_idx)
     R = lab_rotation(up, forward)
 
     plates: list[ForcePlate] = []
@@ -548,7 +625,8 @@ def read_c3d(
         return v if identity else v @ R.T
 
     identity = bool(np.array_equal(R, np.eye(3)))
-    markers = Markers(labels=tuple(mlabels), positions=to_lab(mpos), rate_hz=rate, first_frame=first_frame)
+    markers = Markers(labels=tuple(mlabels), positions=_rotated(xyz, marker_idx, R), rate_hz=rate,
+                      first_frame=first_frame)
     segment_points = {unique[i]: to_lab(xyz[:, i, :]) for i in seg_idx}
     outputs: dict[str, ModelOutput] = {}
     raw_pts = np.transpose(np.asarray(c["data"]["points"], dtype=float)[:3], (2, 1, 0))  # a view
