@@ -470,3 +470,18 @@ def test_low_percentile_of_a_landmark_equals_numpy():
         v = rng.normal(size=n)
         assert _percentile(v, 5.0) == pytest.approx(np.percentile(v, 5.0), abs=1e-12)
     assert np.isnan(_percentile(np.array([]), 5.0))
+
+
+@pytest.mark.parametrize(("spf", "n"), [(2, 400), (5, 400), (10, 403), (16, 360), (20, 281)])
+def test_antialias_fir_at_frames_equals_scipy_resample_poly(spf, n):
+    """The strided-window FIR is resample_poly(padtype="line") with the same taps, to rounding."""
+    from scipy.signal import resample_poly
+
+    from core.forceplates import _fir_at_frames, antialias_taps
+
+    x = np.random.default_rng(spf).normal(size=(n * spf - spf // 2, 6)).cumsum(axis=0)
+    h = antialias_taps(spf, 100.0, 12.0)
+    ours = _fir_at_frames(x, h, spf)
+    ref = resample_poly(x, 1, spf, axis=0, window=h, padtype="line")
+    assert ours.shape == ref.shape
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * np.abs(x).max())
