@@ -293,11 +293,6 @@ def _local_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
     return out
 
 
-def joint_offset_series(poses: SegmentPoses) -> dict[str, np.ndarray]:
-    """Measured joint origins in their parent frames per frame: joint -> (n, 3) m."""
-    return {k: v for k, v in _local_series(poses).items() if not k.endswith("_toe")}
-
-
 def _segment_lengths(
     poses: SegmentPoses, series: Mapping[str, np.ndarray] | None = None
 ) -> tuple[dict[str, np.ndarray], dict[str, float]]:

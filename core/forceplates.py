@@ -281,11 +281,9 @@ def plates_at_points(
     out = [_unloaded(n_frames) for _ in local]
     if not used:
         return out
-    # one FIR pass over every used plate's channels (the filter works per column)
-    both = decimate_to_frames(local[used[0]] if len(used) == 1 else np.hstack([local[k] for k in used]),
-                              samples_per_frame, point_rate, spec)[:n_frames]
-    if spec.method != "none":
-        both = lowpass(both, point_rate, spec)
+    # one pass over every used plate's channels (the filters work per column)
+    stacked = local[used[0]] if len(used) == 1 else np.hstack([local[k] for k in used])
+    both = to_point_rate(stacked, samples_per_frame, point_rate, spec)[:n_frames]
     for j, k in enumerate(used):
         axes, centre = geometry[k]
         pt = both[:, 6 * j : 6 * j + 6]

@@ -19,7 +19,6 @@ from typing import overload
 
 import numpy as np
 
-AXES = {"x": 0, "y": 1, "z": 2}
 PLANE = ((1, 2), (2, 0), (0, 1))
 """The two other axes (i, j) of each axis, in cyclic order."""
 
@@ -64,22 +63,6 @@ def skew(v: np.ndarray) -> np.ndarray:
 Vec = np.ndarray | None
 
 
-def add(a: Vec, b: Vec) -> Vec:
-    if a is None:
-        return b
-    if b is None:
-        return a
-    return a + b
-
-
-def sub(a: Vec, b: Vec) -> Vec:
-    if b is None:
-        return a
-    if a is None:
-        return -b
-    return a - b
-
-
 @overload
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray: ...
 @overload
@@ -92,51 +75,6 @@ def cross(a: Vec, b: Vec) -> Vec:
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-def cross_axis(w: Vec, axis: int, k: np.ndarray) -> Vec:
-    """w × (k e_axis), k (*batch,): only two components are non-zero."""
-    if w is None:
-        return None
-    i, j = PLANE[axis]
-    out = np.zeros((3, *np.broadcast_shapes(w.shape[1:], k.shape)))
-    out[i] = w[j] * k
-    out[j] = -w[i] * k
-    return out
-
-
-def to_child(axis: int, c: np.ndarray, s: np.ndarray, v: Vec) -> Vec:
-    """``Rot(axis, θ)^T v``: a parent-frame vector resolved in the child frame (c, s = cos, sin θ)."""
-    if v is None:
-        return None
-    i, j = PLANE[axis]
-    out = np.empty((3, *np.broadcast_shapes(v.shape[1:], c.shape)))
-    out[axis] = v[axis]
-    out[i] = c * v[i] + s * v[j]
-    out[j] = c * v[j] - s * v[i]
-    return out
-
-
-def to_parent(axis: int, c: np.ndarray, s: np.ndarray, v: Vec) -> Vec:
-    """``Rot(axis, θ) v``: a child-frame vector resolved in the parent frame."""
-    if v is None:
-        return None
-    i, j = PLANE[axis]
-    out = np.empty((3, *np.broadcast_shapes(v.shape[1:], c.shape)))
-    out[axis] = v[axis]
-    out[i] = c * v[i] - s * v[j]
-    out[j] = s * v[i] + c * v[j]
-    return out
-
-
-def rotate_columns(r: np.ndarray, axis: int, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``R @ Rot(axis, θ)`` for a component-major rotation (3, 3, *batch) -> new array."""
-    i, j = PLANE[axis]
-    out = np.empty((3, 3, *np.broadcast_shapes(r.shape[2:], c.shape)))
-    out[:, axis] = r[:, axis]
-    out[:, i] = r[:, i] * c + r[:, j] * s
-    out[:, j] = r[:, j] * c - r[:, i] * s
     return out
 
 
@@ -167,12 +105,3 @@ def rotate_in_place(v: np.ndarray, axis: int, c: np.ndarray, s: np.ndarray, *, t
         v[j] *= c
         v[j] += s * v[i]
     v[i] = t
-
-
-def rotate_columns_in_place(r: np.ndarray, axis: int, c: np.ndarray, s: np.ndarray) -> None:
-    """r <- r @ Rot(axis, θ) for a component-major rotation (3, 3, *batch), in place."""
-    i, j = PLANE[axis]
-    t = r[:, i] * c + r[:, j] * s
-    r[:, j] *= c
-    r[:, j] -= r[:, i] * s
-    r[:, i] = t

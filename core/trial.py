@@ -85,10 +85,11 @@ class ForcePlate:
     index: 1-based as in the file. corners: (4, 3) m lab frame. origin: (3,) m, the sensor
     origin relative to the plate centre in the plate frame, after the ORIGIN sign rule.
     channels: 1-based analog channel numbers from FORCE_PLATFORM:CHANNEL.
-    at_points: wrench per point frame (n_frames), low-pass filtered before it is brought to the
-    point rate. local_force, local_moment: (n_samples, 3) N and N·m about the surface centre, in
-    plate axes, per analog sample, unfiltered (ZERO baseline removed). threshold_n: the vertical
-    force (N) above which the plate counts as loaded.
+    at_points: wrench per point frame (n_frames): anti-alias FIR to the point rate, then the
+    kinematics' filter there (``core.forceplates.to_point_rate``). local_force, local_moment:
+    (n_samples, 3) N and N·m about the surface centre, in plate axes, per analog sample,
+    unfiltered (ZERO baseline removed). threshold_n: the vertical force (N) above which the plate
+    counts as loaded.
     """
 
     index: int

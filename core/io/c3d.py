@@ -621,13 +621,10 @@ def read_c3d(
                        local_moment=fm[:, 3:6], threshold_n=cop_threshold_n)
         )  # fmt: skip
 
-    def to_lab(v: np.ndarray) -> np.ndarray:
-        return v if identity else v @ R.T
-
-    identity = bool(np.array_equal(R, np.eye(3)))
     markers = Markers(labels=tuple(mlabels), positions=_rotated(xyz, marker_idx, R), rate_hz=rate,
                       first_frame=first_frame)
-    segment_points = {unique[i]: to_lab(xyz[:, i, :]) for i in seg_idx}
+    seg_lab = _rotated(xyz, seg_idx, R)
+    segment_points = {unique[i]: seg_lab[:, k, :] for k, i in enumerate(seg_idx)}
     outputs: dict[str, ModelOutput] = {}
     raw_pts = np.transpose(np.asarray(c["data"]["points"], dtype=float)[:3], (2, 1, 0))  # a view
     for i in out_idx:
