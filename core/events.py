@@ -16,6 +16,8 @@ kinetics use, with the same threshold; the file's events come next; Zeni's estim
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.signal import find_peaks
 
@@ -67,11 +69,17 @@ def plate_events(trial: Trial, assignment: PlateAssignment, *, threshold_n: floa
     return out
 
 
+@lru_cache(maxsize=32)
+def _pelvis_columns(labels: tuple[str, ...]) -> tuple[int, ...]:
+    """Columns of the pelvis markers found among ``labels``, in ``_PELVIS`` order."""
+    have = {_norm(lbl): i for i, lbl in enumerate(labels)}
+    return tuple(have[_norm(p)] for p in _PELVIS if _norm(p) in have)
+
+
 def _pelvis_centre(trial: Trial) -> np.ndarray | None:
-    have = {_norm(lbl): lbl for lbl in trial.markers.labels}
-    sel = [have[_norm(p)] for p in _PELVIS if _norm(p) in have]
+    sel = _pelvis_columns(trial.markers.labels)
     if sel:
-        pts = np.stack([trial.markers.get(lbl) for lbl in sel], axis=1)
+        pts = trial.markers.positions[:, list(sel), :]
         ok = np.isfinite(pts).all(axis=2)
         cnt = ok.sum(axis=1)
         total = np.where(ok[:, :, None], pts, 0.0).sum(axis=1)
@@ -87,7 +95,8 @@ def _pelvis_centre(trial: Trial) -> np.ndarray | None:
 def _extrema(y: np.ndarray, rate: float, *, maxima: bool) -> list[int]:
     """Frames of local maxima (or minima) of y, searched within each run of finite samples."""
     out: list[int] = []
-    for a, b in _segments(np.isfinite(y)):
+    finite = np.isfinite(y)
+    for a, b in [(0, y.size)] if finite.all() else _segments(finite):
         if b - a < 5:
             continue
         seg = y[a:b] if maxima else -y[a:b]

@@ -45,6 +45,7 @@ NaN. :func:`valid_mask` gives the frames with a value in every channel.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Any, Literal
@@ -159,7 +160,7 @@ def valid_mask(x: ArrayLike, spec: FilterSpec | None = None) -> NDArray[np.bool_
         raise ParameterError("spec", f"must be a FilterSpec, got {type(spec).__name__}")
     a = _as_array(x)
     n = a.shape[0]
-    finite = np.isfinite(a.reshape(n, int(np.prod(a.shape[1:], dtype=np.int64))))
+    finite = np.isfinite(a.reshape(n, math.prod(a.shape[1:])))
     out = np.ones(n, dtype=bool)
     for pattern in _unique_patterns(finite):
         covered = np.zeros(n, dtype=bool)
@@ -201,13 +202,16 @@ def _segments(finite: NDArray[np.bool_], spec: FilterSpec) -> list[tuple[int, in
     Kept only with >= 3 valid samples and, for the Butterworth, more samples than its edge padding
     (shorter pieces would be all transient).
     """
+    min_len = _butterworth_padlen(spec.butterworth_order) + 1 if spec.method == "butterworth" else 0
+    n = finite.shape[0]
+    if n >= max(min_len, _MIN_VALID) and finite.all():
+        return [(0, n)]
     idx = np.flatnonzero(finite)
     if idx.size == 0:
         return []
     breaks = np.flatnonzero(np.diff(idx) - 1 > spec.max_gap_frames)
     starts = np.concatenate((idx[:1], idx[breaks + 1]))
     stops = np.concatenate((idx[breaks], idx[-1:])) + 1
-    min_len = _butterworth_padlen(spec.butterworth_order) + 1 if spec.method == "butterworth" else 0
     out = []
     for lo, hi in zip(starts.tolist(), stops.tolist(), strict=True):
         if hi - lo >= min_len and np.count_nonzero(finite[lo:hi]) >= _MIN_VALID:
@@ -226,6 +230,8 @@ def _unique_patterns(finite: NDArray[np.bool_]) -> list[NDArray[np.bool_]]:
 
 def _group_columns(finite: NDArray[np.bool_]) -> dict[bytes, list[int]]:
     """Columns sharing one NaN pattern share one factorisation."""
+    if finite.all():
+        return {b"": list(range(finite.shape[1]))}
     groups: dict[bytes, list[int]] = {}
     packed = np.packbits(finite, axis=0)
     for j in range(finite.shape[1]):
@@ -242,7 +248,7 @@ def _run(
     _check_rate(rate_hz, spec.cutoff_hz if spec.method != "none" else 0.0)
     shape = a.shape
     n = shape[0]
-    y = a.reshape(n, int(np.prod(shape[1:], dtype=np.int64)))
+    y = a.reshape(n, math.prod(shape[1:]))
     finite = np.isfinite(y)
     T = 1.0 / float(rate_hz)
     groups = list(_group_columns(finite).values())
@@ -309,23 +315,39 @@ def _detrend(y: FloatArray, w: NDArray[np.bool_], T: float) -> tuple[list[FloatA
     Both splines reproduce quadratics exactly (the smoothing penalty's null space), so
     S(y) = q + S(y - q); working on the residual keeps the solve and the 2nd-derivative stencil
     (which divides by T^2) from losing digits to a large offset or trend.
-    Returns ([q, q', q''] each (L, k), y - q with NaN where w is False).
+    Returns ([q, q', q''], y - q with NaN where w is False); q and q' are (L, k), q'' (constant) is
+    (k,), which broadcasts against them.
     """
     L = y.shape[0]
     h = max((L - 1) / 2.0, 1.0)
-    u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
-    V = np.stack([np.ones(L), u, u * u], axis=1)
-    all_valid = bool(w.all())
-    Vw = V if all_valid else V[w]
-    # einsum, not BLAS matmul: these skinny products are tiny, and threaded BLAS contends on small hosts
-    rhs = np.einsum("li,lk->ik", Vw, y if all_valid else y[w])
-    coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # (3, k); u in [-1, 1]: well conditioned
+    if w.all():
+        V, fit = _quadratic_basis(L)
+        # einsum, not BLAS matmul: these skinny products are tiny, and threaded BLAS contends on small hosts
+        coef = np.einsum("il,lk->ik", fit, y)  # (3, k)
+    else:
+        V = _quadratic_basis(L)[0]
+        Vw = V[w]
+        rhs = np.einsum("li,lk->ik", Vw, y[w])
+        coef = np.linalg.solve(np.einsum("li,lj->ij", Vw, Vw), rhs)  # u in [-1, 1]: well conditioned
     q = np.einsum("li,ik->lk", V, coef)
-    qd = np.multiply(2.0 * coef[2], u[:, None])
+    qd = np.multiply(2.0 * coef[2], V[:, 1:2])
     qd += coef[1]
     qd /= h * T  # (coef[1] + 2 coef[2] u) / (h T), in place
-    qdd = np.broadcast_to(2.0 * coef[2] / (h * T) ** 2, y.shape)  # constant: a read-only view
+    qdd = 2.0 * coef[2] / (h * T) ** 2
     return [q, qd, qdd], y - q
+
+
+@lru_cache(maxsize=16)
+def _quadratic_basis(L: int) -> tuple[FloatArray, FloatArray]:
+    """V (L, 3) = [1, u, u^2] on u = (i - (L-1)/2) / h in [-1, 1], and its least-squares operator
+    (V^T V)^-1 V^T (3, L); both read-only (shared by the cache)."""
+    h = max((L - 1) / 2.0, 1.0)
+    u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
+    V = np.stack([np.ones(L), u, u * u], axis=1)
+    fit = np.linalg.solve(V.T @ V, V.T)
+    V.setflags(write=False)
+    fit.setflags(write=False)
+    return V, fit
 
 
 def _butterworth(y: FloatArray, fc_over_fs: float, order: int) -> FloatArray:
@@ -491,3 +513,4 @@ def clear_caches() -> None:
     """Forget cached spline factorisations (benchmarks measure cold runs with it)."""
     _banded_factor.cache_clear()
     _unit_band.cache_clear()
+    _quadratic_basis.cache_clear()

@@ -485,18 +485,22 @@ class PlateAssignment:
 
 def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     """Half-open [start, stop) runs of True in a 1-D bool array."""
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+    m = np.zeros(mask.size + 2, dtype=np.int8)
+    m[1:-1] = mask
+    edges = np.flatnonzero(m[1:] != m[:-1]).tolist()  # starts and stops alternate
+    return list(zip(edges[0::2], edges[1::2], strict=True))
 
 
 def _dist_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(n,) horizontal distance from points p to segments a-b, all (n, 2); NaN propagates."""
-    ab = b - a
+    ab, ap = b - a, p - a
     denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(denom > 0, denom, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("ij,ij->i", ap, ab) / denom
+    t[~(denom > 0)] = 0.0  # heel on toe: the distance to that point
+    np.clip(t, 0.0, 1.0, out=t)
+    ap -= t[:, None] * ab
+    return np.sqrt(np.einsum("ij,ij->i", ap, ap))
 
 
 def assign_plates(
@@ -560,11 +564,15 @@ def _percentile(v: np.ndarray, q: float) -> float:
 
 
 def _median_finite(d: np.ndarray) -> float:
-    """``np.nanmedian`` of a 1-D array, inf when no value is finite."""
-    finite = np.isfinite(d)
-    if finite.all():
-        return float(np.median(d))
-    return float(np.median(d[finite])) if finite.any() else np.inf
+    """``np.nanmedian`` of a 1-D array (the mean of the two middle values for an even count, by
+    partition), inf when no value is finite."""
+    v = d[np.isfinite(d)]
+    n = v.size
+    if n == 0:
+        return np.inf
+    i, j = (n - 1) // 2, n // 2
+    part = np.partition(v, (i, j))
+    return float((part[i] + part[j]) / 2.0)
 
 
 def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -575,7 +583,12 @@ def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
     finite = np.isfinite(z)
     ground = np.array([_percentile(z[finite[:, k], k], 5.0) for k in range(z.shape[1])])
     if pts.shape[0] > 1:
-        speed = np.linalg.norm(np.gradient(pts[:, :, :2], axis=0), axis=2) * rate_hz
+        xy = pts[:, :, :2]
+        step = np.empty_like(xy)  # np.gradient's values: central inside, one-sided at the ends
+        np.subtract(xy[2:], xy[:-2], out=step[1:-1])
+        step[1:-1] /= 2.0
+        step[0], step[-1] = xy[1] - xy[0], xy[-1] - xy[-2]
+        speed = np.sqrt(np.einsum("nkc,nkc->nk", step, step)) * rate_hz
     else:
         speed = np.zeros(z.shape)
     with np.errstate(invalid="ignore"):

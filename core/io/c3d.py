@@ -13,6 +13,7 @@ import os
 import re
 import tempfile
 import warnings
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
@@ -27,6 +28,7 @@ from core.forceplates import (
     plates_at_points,
     push_direction,
 )
+from core.frames import nanmedian_columns
 from core.io.c3d_check import check_c3d_bytes, declared_counts, header_and_parameters
 from core.trial import Analog, Event, EventKind, ForcePlate, Markers, ModelOutput, Side, Subject, Trial
 
@@ -43,6 +45,7 @@ _PIG_SEGMENTS = ("PEL", "HED", "TRX", "CSP", "SAC") + tuple(
 _SEGMENT_POINT = re.compile(r"^(" + "|".join(_PIG_SEGMENTS) + r")[OALP]$")
 _PELVIS = ("LASI", "RASI", "LPSI", "RPSI", "SACR", "L_IAS", "R_IAS", "L_IPS", "R_IPS", "SACRUM",
            "L ASIS", "R ASIS", "VSAC", "PELO")  # fmt: skip
+_PELVIS_NORM = frozenset(p.replace(" ", "").replace("_", "") for p in _PELVIS)
 
 
 # --------------------------------------------------------------------------- ezc3d access
@@ -107,25 +110,54 @@ def _lean_c3d(ezc3d: Any, name: str) -> dict[str, Any]:
 
 
 class _Parameters:
-    """Group name -> {parameter name -> {"value": ...}} like ``ezc3d.c3d(...)["parameters"]``;
-    a group's parameters are converted when the group is first looked up (KeyError if absent)."""
+    """Group name -> {parameter name -> {"value": ...}} like ``ezc3d.c3d(...)["parameters"]``
+    (KeyError if absent); each parameter is converted when it is first looked up."""
 
     def __init__(self, sw: Any, c: Any) -> None:
         self._sw, self._c, self._params = sw, c, c.parameters()  # c keeps the parameters alive
-        self._index: dict[str, list[int]] = {}
+        self._index: dict[str, list[Any]] = {}
         for i in range(self._params.nbGroups()):
-            self._index.setdefault(self._params.group(i).name(), []).append(i)
-        self._groups: dict[str, dict[str, Any]] = {}
+            g = self._params.group(i)
+            self._index.setdefault(g.name(), []).append(g)
+        self._groups: dict[str, _Group] = {}
 
-    def __getitem__(self, group: str) -> dict[str, Any]:
+    def __getitem__(self, group: str) -> _Group:
         out = self._groups.get(group)
         if out is None:
-            out = {}
-            for i in self._index[group]:
-                for p in self._params.group(i).parameters():
-                    out[p.name()] = {"value": _parameter_value(self._sw, p)}
-            self._groups[group] = out
+            out = self._groups[group] = _Group(self._sw, self._index[group])
         return out
+
+
+class _Group(Mapping[str, dict[str, Any]]):
+    """One group's parameters by name; where a file repeats a group, the last one wins (as in
+    ``ezc3d.c3d``). Names come from ezc3d only when iterated; values on first lookup."""
+
+    def __init__(self, sw: Any, groups: list[Any]) -> None:
+        self._sw, self._groups = sw, groups
+        self._values: dict[str, dict[str, Any]] = {}
+        self._names: list[str] | None = None
+
+    def __getitem__(self, name: str) -> dict[str, Any]:
+        hit = self._values.get(name)
+        if hit is None:
+            for g in reversed(self._groups):
+                if g.isParameter(name):
+                    hit = self._values[name] = {"value": _parameter_value(self._sw, g.parameter(name))}
+                    break
+            else:
+                raise KeyError(name)
+        return hit
+
+    def _all_names(self) -> list[str]:
+        if self._names is None:
+            self._names = list(dict.fromkeys(p.name() for g in self._groups for p in g.parameters()))
+        return self._names
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all_names())
+
+    def __len__(self) -> int:
+        return len(self._all_names())
 
 
 def _parameter_value(sw: Any, p: Any) -> Any:
@@ -202,6 +234,10 @@ def _snap(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _nanmedian(x: np.ndarray) -> float:
+    return float(nanmedian_columns(x.reshape(-1, 1))[0])
+
+
 def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
     """Up axis from marker geometry: little centroid travel, largest body extent, pelvis above feet."""
     with warnings.catch_warnings():
@@ -209,20 +245,20 @@ def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
         centroid = np.nanmean(pos, axis=1)
         ok = np.isfinite(centroid).all(axis=1)
         travel = np.ptp(centroid[ok], axis=0) if ok.any() else np.zeros(3)
-        spread = np.nanmedian(np.nanmax(pos, axis=1) - np.nanmin(pos, axis=1), axis=0)
+        spread = nanmedian_columns(np.nanmax(pos, axis=1) - np.nanmin(pos, axis=1))
     spread = np.nan_to_num(spread)
     candidates = [k for k in range(3) if travel[k] < max(0.3, 0.5 * travel.max())]
     k = max(candidates or [0, 1, 2], key=lambda i: spread[i])
     up = np.zeros(3)
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
-    pelvis = [i for i, n in enumerate(norm) if n in {p.replace(" ", "").replace("_", "") for p in _PELVIS}]
+    pelvis = [i for i, n in enumerate(norm) if n in _PELVIS_NORM]
     feet = [i for i, n in enumerate(norm) if any(t in n for t in ("HEE", "TOE", "FCC", "FM1", "FM5", "MET"))]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         if pelvis and feet:
-            d = np.nanmedian(pos[:, pelvis, k]) - np.nanmedian(pos[:, feet, k])
+            d = _nanmedian(pos[:, pelvis, k]) - _nanmedian(pos[:, feet, k])
         else:
-            d = np.nanmedian(pos[:, :, k])
+            d = _nanmedian(pos[:, :, k])
     up[k] = 1.0 if not np.isfinite(d) or d >= 0 else -1.0
     return up
 
@@ -236,8 +272,7 @@ def _forward_from_markers(
     every column of pos)."""
     cols = list(range(pos.shape[1])) if cols is None else cols
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
-    wanted = {p.replace(" ", "").replace("_", "") for p in _PELVIS}
-    sel = [cols[i] for i, n in enumerate(norm) if n in wanted]
+    sel = [cols[i] for i, n in enumerate(norm) if n in _PELVIS_NORM]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         c = np.nanmean(pos[:, sel or cols, :], axis=1)
@@ -445,6 +480,33 @@ def _parse_event(label: str, context: str) -> tuple[Side, EventKind] | None:
     return (side, kind) if side else None
 
 
+_OFFSET_KEYS = (
+    ("static_plantar_flexion", "staticplantflex"),
+    ("static_rotation_offset", "staticrotoff"),
+    ("thigh_rotation", "thighrotation"),
+    ("shank_rotation", "shankrotation"),
+    ("tibial_torsion", "tibialtorsion"),
+)
+_LENGTH_KEYS = {
+    "height_m": ("height", "bodyheight"),
+    "leg_length_left_m": ("lleglength", "leglengthleft"),
+    "leg_length_right_m": ("rleglength", "leglengthright"),
+    "knee_width_left_m": ("lkneewidth", "kneewidthleft"),
+    "knee_width_right_m": ("rkneewidth", "kneewidthright"),
+    "ankle_width_left_m": ("lanklewidth", "anklewidthleft"),
+    "ankle_width_right_m": ("ranklewidth", "anklewidthright"),
+    "inter_asis_m": ("interasisdistance", "interasis", "asisdistance"),
+    "marker_diameter_m": ("markerdiameter",),
+}
+_MASS_KEYS = ("bodymass", "weight", "mass")
+# Parameter names (spaces and underscores dropped, lower case) that _subject reads.
+_SUBJECT_KEYS = frozenset(
+    _MASS_KEYS
+    + tuple(k for names in _LENGTH_KEYS.values() for k in names)
+    + tuple(s + key for s in "lr" for _, key in _OFFSET_KEYS)
+)
+
+
 def _subject(params: Any) -> Subject:
     """Anthropometrics from PROCESSING (Vicon and Qualisys names) or SUBJECTS; zeros are unknown."""
     found: dict[str, float] = {}
@@ -453,13 +515,14 @@ def _subject(params: Any) -> Subject:
             g = params[group]
         except (KeyError, TypeError):
             continue
-        for key, entry in g.items():
-            if not isinstance(entry, dict) or "value" not in entry:
+        for key in g:
+            norm = key.replace(" ", "").replace("_", "").lower()
+            if norm not in _SUBJECT_KEYS:
                 continue
-            a = np.asarray(entry["value"]).ravel()
+            a = np.asarray(g[key]["value"]).ravel()
             if a.size == 0 or a.dtype.kind not in "iuf" or not np.isfinite(a[0]):
                 continue
-            found[key.replace(" ", "").replace("_", "").lower()] = float(a[0])
+            found[norm] = float(a[0])
 
     def pick(*names: str) -> float | None:
         for n in names:
@@ -474,17 +537,11 @@ def _subject(params: Any) -> Subject:
             return None
         return v * 1e-3 if v > 3.0 else v  # mm above 3, m below (no gait length in m exceeds 3)
 
-    mass = pick("bodymass", "weight", "mass")
+    mass = pick(*_MASS_KEYS)
     offsets_raw = {
         f"{side}_{name}": pick(f"{s}{key}")
         for side, s in (("left", "l"), ("right", "r"))
-        for name, key in (
-            ("static_plantar_flexion", "staticplantflex"),
-            ("static_rotation_offset", "staticrotoff"),
-            ("thigh_rotation", "thighrotation"),
-            ("shank_rotation", "shankrotation"),
-            ("tibial_torsion", "tibialtorsion"),
-        )
+        for name, key in _OFFSET_KEYS
     }
     values = {k: v for k, v in offsets_raw.items() if v is not None}
     # Plug-in Gait stores radians; a value beyond pi/2 cannot be one of these offsets in radians.
@@ -492,15 +549,7 @@ def _subject(params: Any) -> Subject:
     offsets = {k: float(np.deg2rad(v)) if degrees else float(v) for k, v in values.items()}
     return Subject(
         mass_kg=mass if mass is not None and mass > 0 else None,
-        height_m=length("height", "bodyheight"),
-        leg_length_left_m=length("lleglength", "leglengthleft"),
-        leg_length_right_m=length("rleglength", "leglengthright"),
-        knee_width_left_m=length("lkneewidth", "kneewidthleft"),
-        knee_width_right_m=length("rkneewidth", "kneewidthright"),
-        ankle_width_left_m=length("lanklewidth", "anklewidthleft"),
-        ankle_width_right_m=length("ranklewidth", "anklewidthright"),
-        inter_asis_m=length("interasisdistance", "interasis", "asisdistance"),
-        marker_diameter_m=length("markerdiameter"),
+        **{field: length(*names) for field, names in _LENGTH_KEYS.items()},
         static_offsets_rad=offsets,
     )
 
@@ -627,6 +676,7 @@ def read_c3d(
     segment_points = {unique[i]: seg_lab[:, k, :] for k, i in enumerate(seg_idx)}
     outputs: dict[str, ModelOutput] = {}
     raw_pts = np.transpose(np.asarray(c["data"]["points"], dtype=float)[:3], (2, 1, 0))  # a view
+    angle_units = (_strings(params, "POINT", "ANGLE_UNITS") or ["deg"])[0].lower() if out_idx else "deg"
     for i in out_idx:
         kind = output_labels[labels[i]]
         v = raw_pts[:, i, :].copy()
@@ -634,8 +684,7 @@ def read_c3d(
         if kind == "moment":
             v = v * 1e-3  # Plug-in Gait: N·mm/kg whatever POINT:MOMENT_UNITS says
         elif kind == "angle":
-            au = (_strings(params, "POINT", "ANGLE_UNITS") or ["deg"])[0].lower()
-            if au.startswith("rad"):
+            if angle_units.startswith("rad"):
                 v = np.rad2deg(v)
         outputs[unique[i]] = ModelOutput(label=unique[i], kind=kind, unit=_OUTPUT_UNITS[kind], values=v)
 

@@ -66,12 +66,14 @@ def _float_param(params: _Params, group: str, name: str, processor: str) -> list
     return [_float(data[i : i + 4], processor) for i in range(0, len(data) - 3, 4)]
 
 
-def _signed_byte(b: int) -> int:
-    return b - 256 if b > 127 else b
+# The parameters declared_counts reads (in any group; the group is resolved after the walk).
+_WANTED = frozenset({b"USED", b"FRAMES", b"DATA_START", b"LONG_FRAMES", b"SCALE", b"OFFSET"})
 
 
 def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
-    """Walk the group/parameter records in data[start:end]; raise C3DError on any overrun."""
+    """Walk the group/parameter records in data[start:end]; raise C3DError on any overrun.
+
+    Every record is checked; only the parameters named in ``_WANTED`` are kept."""
     groups: dict[int, str] = {}
     pending: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
     byteorder: Literal["little", "big"] = "big" if endian == ">" else "little"
@@ -80,53 +82,62 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
     while True:
         if pos + 2 > end:
             raise C3DError("C3D parameter section is truncated (a record runs past its end)")
-        name_len = _signed_byte(data[pos])
-        ident = _signed_byte(data[pos + 1])
+        name_len, ident = data[pos], data[pos + 1]
         if name_len == 0:
             break  # some writers end the section with a zero-length record
-        name_len = abs(name_len)
+        if name_len > 127:
+            name_len = 256 - name_len  # a negative length marks a locked record
         name_end = pos + 2 + name_len
         if name_end + 2 > end:
             raise C3DError("C3D parameter section is truncated (a record name runs past its end)")
-        name = data[pos + 2 : name_end].decode("latin-1").strip().upper()
-        offset = int.from_bytes(data[name_end : name_end + 2], byteorder, signed=True)
+        raw_name = data[pos + 2 : name_end].strip().upper()
+        offset = int.from_bytes(data[name_end : name_end + 2], byteorder, signed=False)
+        # Offsets are unsigned 16-bit in some writers (signed in the spec); they must move forward.
         body = name_end + 2
-        if offset < 0:
-            # Offsets are unsigned 16-bit in some writers; treat as such, but they must move forward.
-            offset += 65536
         nxt = name_end + offset if offset else end
-        if ident < 0:
-            groups[-ident] = name
+        if ident > 127:  # a group (negative id)
+            name = groups[256 - ident] = data[pos + 2 : name_end].decode("latin-1").strip().upper()
             if body + 1 > end or body + 1 + data[body] > max(nxt, body + 1):
                 raise C3DError(f"C3D group {name!r} has a description past its record")
         elif ident > 0:
+            name = raw_name.decode("latin-1")
             if body + 2 > end:
                 raise C3DError(f"C3D parameter {name!r} is truncated")
-            dtype = _signed_byte(data[body])
-            if dtype not in (-1, 1, 2, 4):
+            dtype, ndims = data[body], data[body + 1]
+            if dtype == 255:
+                dtype = -1
+            elif dtype not in (1, 2, 4):
+                dtype = dtype - 256 if dtype > 127 else dtype
                 raise C3DError(f"C3D parameter {name!r} has an invalid data type {dtype}")
-            ndims = data[body + 1]
             if ndims > MAX_DIMENSIONS:
-                raise C3DError(f"C3D parameter {name!r} declares {ndims} dimensions (at most 7)")
+                raise C3DError(
+                    f"C3D parameter {name!r} declares {ndims} dimensions (at most 7)"
+                )
             dims_end = body + 2 + ndims
             if dims_end > end:
-                raise C3DError(f"C3D parameter {name!r} has dimensions past the parameter section")
+                raise C3DError(
+                    f"C3D parameter {name!r} has dimensions past the parameter section"
+                )
             dims = tuple(data[body + 2 : dims_end])
-            count = abs(dtype)
-            nonzero = abs(dtype)
+            count = nonzero = abs(dtype)
             for d in dims:
                 count *= d
-                nonzero *= max(d, 1)
+                nonzero *= d or 1
             if nonzero > end - start:
-                raise C3DError(f"C3D parameter {name!r} declares dimensions {dims}, larger than the section")
-            if dims_end + count + 1 > min(end, nxt):
                 raise C3DError(
-                    f"C3D parameter {name!r} declares {count} bytes of data, more than its record holds"
+                    f"C3D parameter {name!r} declares dimensions {dims}, "
+                    "larger than the section"
                 )
-            desc_len = data[dims_end + count]
-            if dims_end + count + 1 + desc_len > min(end, nxt):
+            limit = min(end, nxt)
+            if dims_end + count + 1 > limit:
+                raise C3DError(
+                    f"C3D parameter {name!r} declares {count} bytes of data, "
+                    "more than its record holds"
+                )
+            if dims_end + count + 1 + data[dims_end + count] > limit:
                 raise C3DError(f"C3D parameter {name!r} has a description past its record")
-            pending.append((ident, name, dtype, dims, data[dims_end : dims_end + count]))
+            if raw_name in _WANTED:
+                pending.append((ident, name, dtype, dims, data[dims_end : dims_end + count]))
         visited += 1
         if visited > 100_000:
             raise C3DError("C3D parameter section has too many records")
