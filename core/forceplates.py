@@ -205,16 +205,28 @@ def plate_local_wrench(
     here). zero_frames: FORCE_PLATFORM:ZERO, 1-based inclusive point frames whose mean is removed
     from every channel (None or an empty range: no removal). Independent of the lab frame.
     """
-    ch = channels_to_si(channels, units, plate_type, cal_matrix)
+    window = None
     if zero_frames is not None:
-        first, last = zero_frames
-        last = min(last, n_frames)
+        first, last = zero_frames[0], min(zero_frames[1], n_frames)
         if 1 <= first <= last:
-            baseline = ch[(first - 1) * samples_per_frame : last * samples_per_frame].mean(axis=0)
-            if plate_type == 1:
-                baseline[3:5] = 0.0  # COP channels are positions, not offsets
-            ch -= baseline
-    return local_wrench(ch, plate_type=plate_type, origin_m=origin_sign_rule(origin), overwrite=True)
+            window = slice((first - 1) * samples_per_frame, last * samples_per_frame)
+    origin_m = origin_sign_rule(origin)
+    raw = np.asarray(channels, dtype=float)
+    if plate_type != 1 and raw.ndim == 2 and np.isfinite(raw).all():
+        # Types 2-4 are linear in the channels: one (k, 6) map (the rows: the wrench of a unit
+        # channel), and the baseline of the result is the result of the baseline.
+        unit = channels_to_si(np.eye(raw.shape[1]), units, plate_type, cal_matrix)
+        out = raw @ local_wrench(unit, plate_type=plate_type, origin_m=origin_m, overwrite=True)
+        if window is not None:
+            out -= out[window].mean(axis=0)
+        return out
+    ch = channels_to_si(raw, units, plate_type, cal_matrix)
+    if window is not None:
+        baseline = ch[window].mean(axis=0)
+        if plate_type == 1:
+            baseline[3:5] = 0.0  # COP channels are positions, not offsets
+        ch -= baseline
+    return local_wrench(ch, plate_type=plate_type, origin_m=origin_m, overwrite=True)
 
 
 def plate_wrenches(

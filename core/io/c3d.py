@@ -9,6 +9,7 @@ see docs/c3d-reading.md for how the vertical and the walking direction are found
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import tempfile
@@ -45,6 +46,7 @@ _PIG_SEGMENTS = ("PEL", "HED", "TRX", "CSP", "SAC") + tuple(
 _SEGMENT_POINT = re.compile(r"^(" + "|".join(_PIG_SEGMENTS) + r")[OALP]$")
 _PELVIS = ("LASI", "RASI", "LPSI", "RPSI", "SACR", "L_IAS", "R_IAS", "L_IPS", "R_IPS", "SACRUM",
            "L ASIS", "R ASIS", "VSAC", "PELO")  # fmt: skip
+_FOOT_PART = re.compile("HEE|TOE|FCC|FM1|FM5|MET")
 _PELVIS_NORM = frozenset(p.replace(" ", "").replace("_", "") for p in _PELVIS)
 
 
@@ -135,23 +137,50 @@ class _Group(Mapping[str, dict[str, Any]]):
     def __init__(self, sw: Any, groups: list[Any]) -> None:
         self._sw, self._groups = sw, groups
         self._values: dict[str, dict[str, Any]] = {}
-        self._names: list[str] | None = None
+        self._listed: dict[str, Any] | None = None  # name -> parameter, once iterated
 
     def __getitem__(self, name: str) -> dict[str, Any]:
         hit = self._values.get(name)
         if hit is None:
-            for g in reversed(self._groups):
-                if g.isParameter(name):
-                    hit = self._values[name] = {"value": _parameter_value(self._sw, g.parameter(name))}
-                    break
-            else:
+            p = self._find(name)
+            if p is None:
                 raise KeyError(name)
+            hit = self._values[name] = {"value": _parameter_value(self._sw, p)}
         return hit
 
+    def first_number(self, name: str) -> float | None:
+        """The parameter's first value if it is a finite number (None: absent, text or empty),
+        without converting the rest."""
+        hit = self._values.get(name)
+        if hit is not None:
+            return _first_finite(hit["value"])
+        p = self._find(name)
+        if p is None:
+            return None
+        t, sw = p.type(), self._sw
+        if t == sw.FLOAT:
+            values = p.valuesAsDouble()
+        elif t == sw.INT:
+            values = p.valuesAsInt()
+        elif t == sw.BYTE:
+            values = p.valuesAsByte()
+        else:
+            return None
+        x = float(values[0]) if len(values) else math.nan
+        return x if math.isfinite(x) else None
+
+    def _find(self, name: str) -> Any:
+        if self._listed is not None:
+            return self._listed.get(name)
+        for g in reversed(self._groups):
+            if g.isParameter(name):
+                return g.parameter(name)
+        return None
+
     def _all_names(self) -> list[str]:
-        if self._names is None:
-            self._names = list(dict.fromkeys(p.name() for g in self._groups for p in g.parameters()))
-        return self._names
+        if self._listed is None:
+            self._listed = {p.name(): p for g in self._groups for p in g.parameters()}  # the last wins
+        return list(self._listed)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._all_names())
@@ -184,10 +213,10 @@ def _value(params: Any, group: str, name: str, default: Any = None) -> Any:
 def _strings(params: Any, group: str, name: str) -> list[str]:
     """A string parameter plus its continuations (LABELS2, LABELS3, ...), trimmed."""
     out: list[str] = []
-    for i, key in enumerate([name] + [f"{name}{k}" for k in range(2, 10)]):
-        v = _value(params, group, key)
+    for i in range(1, 10):
+        v = _value(params, group, name if i == 1 else f"{name}{i}")
         if v is None:
-            if i == 0:
+            if i == 1:
                 continue
             break
         out.extend(str(s).strip() for s in (v if isinstance(v, list | tuple) else [v]))
@@ -195,7 +224,17 @@ def _strings(params: Any, group: str, name: str) -> list[str]:
 
 
 def _first_number(params: Any, group: str, name: str) -> float | None:
-    v = _value(params, group, name)
+    try:
+        g = params[group]
+    except (KeyError, TypeError, IndexError):
+        return None
+    if isinstance(g, _Group):
+        return g.first_number(name)
+    return _first_finite(_value(params, group, name))
+
+
+def _first_finite(v: Any) -> float | None:
+    """The first element of a parameter value if it is a finite number, else None."""
     if v is None:
         return None
     a = np.asarray(v).ravel()
@@ -221,9 +260,10 @@ def _unique(labels: list[str]) -> list[str]:
 
 def lab_rotation(up: np.ndarray, forward: np.ndarray) -> np.ndarray:
     """(3, 3) R with rows (forward, up × forward, up): x_lab = R @ x_file; both unit file axes."""
-    u = np.asarray(up, dtype=float)
-    f = np.asarray(forward, dtype=float)
-    return np.vstack([f, np.cross(u, f), u])
+    u = [float(x) for x in np.asarray(up).ravel()]
+    f = [float(x) for x in np.asarray(forward).ravel()]
+    left = [u[1] * f[2] - u[2] * f[1], u[2] * f[0] - u[0] * f[2], u[0] * f[1] - u[1] * f[0]]  # up × forward
+    return np.array([f, left, u])
 
 
 def _snap(v: np.ndarray) -> np.ndarray:
@@ -234,6 +274,16 @@ def _snap(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _nanmean_markers(pos: np.ndarray) -> np.ndarray:
+    """``np.nanmean(pos, axis=1)`` of (n_frames, n, 3) (the same sums; NaN, no warning, where a frame
+    has no value)."""
+    missing = np.isnan(pos)
+    total = np.where(missing, 0.0, pos).sum(axis=1)
+    count = pos.shape[1] - missing.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return total / count
+
+
 def _nanmedian(x: np.ndarray) -> float:
     return float(nanmedian_columns(x.reshape(-1, 1))[0])
 
@@ -242,7 +292,7 @@ def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
     """Up axis from marker geometry: little centroid travel, largest body extent, pelvis above feet."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        centroid = np.nanmean(pos, axis=1)
+        centroid = _nanmean_markers(pos)
         ok = np.isfinite(centroid).all(axis=1)
         travel = np.ptp(centroid[ok], axis=0) if ok.any() else np.zeros(3)
         spread = nanmedian_columns(np.nanmax(pos, axis=1) - np.nanmin(pos, axis=1))
@@ -252,13 +302,11 @@ def _vertical_from_markers(pos: np.ndarray, labels: list[str]) -> np.ndarray:
     up = np.zeros(3)
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
     pelvis = [i for i, n in enumerate(norm) if n in _PELVIS_NORM]
-    feet = [i for i, n in enumerate(norm) if any(t in n for t in ("HEE", "TOE", "FCC", "FM1", "FM5", "MET"))]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        if pelvis and feet:
-            d = _nanmedian(pos[:, pelvis, k]) - _nanmedian(pos[:, feet, k])
-        else:
-            d = _nanmedian(pos[:, :, k])
+    feet = [i for i, n in enumerate(norm) if _FOOT_PART.search(n)]
+    if pelvis and feet:
+        d = _nanmedian(pos[:, pelvis, k]) - _nanmedian(pos[:, feet, k])
+    else:
+        d = _nanmedian(pos[:, :, k])
     up[k] = 1.0 if not np.isfinite(d) or d >= 0 else -1.0
     return up
 
@@ -273,9 +321,7 @@ def _forward_from_markers(
     cols = list(range(pos.shape[1])) if cols is None else cols
     norm = [lbl.replace(" ", "").replace("_", "").upper() for lbl in labels]
     sel = [cols[i] for i, n in enumerate(norm) if n in _PELVIS_NORM]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        c = np.nanmean(pos[:, sel or cols, :], axis=1)
+    c = _nanmean_markers(pos[:, sel or cols, :])
     ok = np.flatnonzero(np.isfinite(c).all(axis=1))
     horizontal = [k for k in range(3) if up[k] == 0]
     default = np.zeros(3)
@@ -519,10 +565,9 @@ def _subject(params: Any) -> Subject:
             norm = key.replace(" ", "").replace("_", "").lower()
             if norm not in _SUBJECT_KEYS:
                 continue
-            a = np.asarray(g[key]["value"]).ravel()
-            if a.size == 0 or a.dtype.kind not in "iuf" or not np.isfinite(a[0]):
-                continue
-            found[norm] = float(a[0])
+            x = g.first_number(key) if isinstance(g, _Group) else _first_finite(g[key]["value"])
+            if x is not None:
+                found[norm] = x
 
     def pick(*names: str) -> float | None:
         for n in names:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
-from typing import BinaryIO, Literal
+from typing import BinaryIO
 
 from core.errors import C3DError
 
@@ -70,13 +70,17 @@ def _float_param(params: _Params, group: str, name: str, processor: str) -> list
 _WANTED = frozenset({b"USED", b"FRAMES", b"DATA_START", b"LONG_FRAMES", b"SCALE", b"OFFSET"})
 
 
+def _text(raw: bytes) -> str:
+    return raw.decode("latin-1")
+
+
 def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
     """Walk the group/parameter records in data[start:end]; raise C3DError on any overrun.
 
     Every record is checked; only the parameters named in ``_WANTED`` are kept."""
     groups: dict[int, str] = {}
     pending: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
-    byteorder: Literal["little", "big"] = "big" if endian == ">" else "little"
+    little = endian != ">"
     pos = start + 4
     visited = 0
     while True:
@@ -91,8 +95,9 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
         if name_end + 2 > end:
             raise C3DError("C3D parameter section is truncated (a record name runs past its end)")
         raw_name = data[pos + 2 : name_end].strip().upper()
-        offset = int.from_bytes(data[name_end : name_end + 2], byteorder, signed=False)
+        lo, hi = data[name_end], data[name_end + 1]
         # Offsets are unsigned 16-bit in some writers (signed in the spec); they must move forward.
+        offset = (hi << 8 | lo) if little else (lo << 8 | hi)
         body = name_end + 2
         nxt = name_end + offset if offset else end
         if ident > 127:  # a group (negative id)
@@ -100,44 +105,43 @@ def _walk_parameters(data: bytes, start: int, end: int, endian: str) -> _Params:
             if body + 1 > end or body + 1 + data[body] > max(nxt, body + 1):
                 raise C3DError(f"C3D group {name!r} has a description past its record")
         elif ident > 0:
-            name = raw_name.decode("latin-1")
             if body + 2 > end:
-                raise C3DError(f"C3D parameter {name!r} is truncated")
+                raise C3DError(f"C3D parameter {_text(raw_name)!r} is truncated")
             dtype, ndims = data[body], data[body + 1]
             if dtype == 255:
                 dtype = -1
             elif dtype not in (1, 2, 4):
                 dtype = dtype - 256 if dtype > 127 else dtype
-                raise C3DError(f"C3D parameter {name!r} has an invalid data type {dtype}")
+                raise C3DError(f"C3D parameter {_text(raw_name)!r} has an invalid data type {dtype}")
             if ndims > MAX_DIMENSIONS:
                 raise C3DError(
-                    f"C3D parameter {name!r} declares {ndims} dimensions (at most 7)"
+                    f"C3D parameter {_text(raw_name)!r} declares {ndims} dimensions (at most 7)"
                 )
             dims_end = body + 2 + ndims
             if dims_end > end:
                 raise C3DError(
-                    f"C3D parameter {name!r} has dimensions past the parameter section"
+                    f"C3D parameter {_text(raw_name)!r} has dimensions past the parameter section"
                 )
-            dims = tuple(data[body + 2 : dims_end])
             count = nonzero = abs(dtype)
-            for d in dims:
+            for d in data[body + 2 : dims_end]:
                 count *= d
                 nonzero *= d or 1
             if nonzero > end - start:
                 raise C3DError(
-                    f"C3D parameter {name!r} declares dimensions {dims}, "
-                    "larger than the section"
+                    f"C3D parameter {_text(raw_name)!r} declares dimensions "
+                    f"{tuple(data[body + 2 : dims_end])}, larger than the section"
                 )
-            limit = min(end, nxt)
+            limit = nxt if nxt < end else end
             if dims_end + count + 1 > limit:
                 raise C3DError(
-                    f"C3D parameter {name!r} declares {count} bytes of data, "
+                    f"C3D parameter {_text(raw_name)!r} declares {count} bytes of data, "
                     "more than its record holds"
                 )
             if dims_end + count + 1 + data[dims_end + count] > limit:
-                raise C3DError(f"C3D parameter {name!r} has a description past its record")
+                raise C3DError(f"C3D parameter {_text(raw_name)!r} has a description past its record")
             if raw_name in _WANTED:
-                pending.append((ident, name, dtype, dims, data[dims_end : dims_end + count]))
+                dims = tuple(data[body + 2 : dims_end])
+                pending.append((ident, _text(raw_name), dtype, dims, data[dims_end : dims_end + count]))
         visited += 1
         if visited > 100_000:
             raise C3DError("C3D parameter section has too many records")
