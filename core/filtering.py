@@ -53,7 +53,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
-from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg import LinAlgError, cholesky_banded
+from scipy.linalg.lapack import dpbtrs
 from scipy.signal import butter, sosfiltfilt
 
 from core.errors import ParameterError
@@ -233,9 +234,11 @@ def _group_columns(finite: NDArray[np.bool_]) -> dict[bytes, list[int]]:
     if finite.all():
         return {b"": list(range(finite.shape[1]))}
     groups: dict[bytes, list[int]] = {}
-    packed = np.packbits(finite, axis=0)
+    packed = np.packbits(np.ascontiguousarray(finite.T), axis=1)  # (k, ceil(n / 8)), one row per column
+    m = packed.shape[1]
+    rows = packed.tobytes()  # column j's pattern: rows[j * m : (j + 1) * m]
     for j in range(finite.shape[1]):
-        groups.setdefault(packed[:, j].tobytes(), []).append(j)
+        groups.setdefault(rows[j * m : (j + 1) * m], []).append(j)
     return groups
 
 
@@ -343,8 +346,22 @@ def _quadratic_basis(L: int) -> tuple[FloatArray, FloatArray]:
     (V^T V)^-1 V^T (3, L); both read-only (shared by the cache)."""
     h = max((L - 1) / 2.0, 1.0)
     u = (np.arange(L, dtype=np.float64) - (L - 1) / 2.0) / h
-    V = np.stack([np.ones(L), u, u * u], axis=1)
-    fit = np.linalg.solve(V.T @ V, V.T)
+    V = np.empty((L, 3))
+    V[:, 0], V[:, 1] = 1.0, u
+    np.multiply(u, u, out=V[:, 2])
+    # u is symmetric about 0, so the odd moments vanish and the normal equations split into
+    # c1 = sum(u y) / S2 and a 2x2 system for (c0, c2): the inverse in closed form.
+    s2, s4 = float(V[:, 2].sum()), float((V[:, 2] * V[:, 2]).sum())
+    det = L * s4 - s2 * s2
+    fit = np.empty((3, L))
+    if L >= 3:
+        np.multiply(V[:, 2], -s2 / det, out=fit[0])
+        fit[0] += s4 / det
+        np.divide(u, s2, out=fit[1])
+        np.multiply(V[:, 2], L / det, out=fit[2])
+        fit[2] -= s2 / det
+    else:  # fewer samples than coefficients: the least-squares solution of least norm
+        fit[:] = np.linalg.pinv(V)
     V.setflags(write=False)
     fit.setflags(write=False)
     return V, fit
@@ -391,12 +408,28 @@ def _smoothing_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
 ) -> list[FloatArray]:
     q, c = _fit_spline(y, w, T, fc_over_fs)
+    if not derivatives:
+        s = _collocate(c, _stencils()[0])
+        s += q[0]  # = q[0] + s, in place (fewer large temporaries)
+        return [s]
+    # value and both derivatives in one pass over the taps (the sums of _collocate, in its order)
+    L = c.shape[0] - 4
+    stencils = _value_derivative_stencils(T)  # (3, 5)
+    out = np.multiply(stencils[:, 0, None, None], c[None, 0:L])
+    tmp = np.empty_like(out)
+    for a in range(1, 5):
+        out += np.multiply(stencils[:, a, None, None], c[None, a : a + L], out=tmp)
+    for k in range(3):
+        out[k] += q[k]
+    return [out[0], out[1], out[2]]
+
+
+@lru_cache(maxsize=8)
+def _value_derivative_stencils(T: float) -> FloatArray:
+    """(3, 5): the value, 1st and 2nd derivative stencils at sampling interval T (s); read-only."""
     v0, v1, v2, _ = _stencils()
-    out = []
-    for k, v in enumerate((v0, v1 / T, v2 / T**2) if derivatives else (v0,)):
-        s = _collocate(c, v)
-        s += q[k]  # = q[k] + s, in place (fewer large temporaries)
-        out.append(s)
+    out = np.stack([v0, v1 / T, v2 / T**2])
+    out.setflags(write=False)
     return out
 
 
@@ -413,8 +446,8 @@ def _fit_spline(
         q, r = [np.zeros_like(y)] * 3, y
     yw = r if all_valid else np.where(w[:, None], r, 0.0)
     rhs = _collocate_t(yw, v0)
-    factor = (_banded_factor(y.shape[0], lam, np.packbits(w).tobytes()), False)
-    c = np.asarray(cho_solve_banded(factor, rhs, check_finite=False), dtype=np.float64)
+    factor = _banded_factor(y.shape[0], lam, np.packbits(w).tobytes())
+    c = _solve(factor, rhs)
     if lam > _REFINE_LAM:
         # lam*G has entries ~lam while the solution lives near G's null space: rounding in the factor
         # costs ~lam*eps relative. Refine with residuals whose penalty part keeps its digits (see
@@ -423,8 +456,17 @@ def _fit_spline(
         for _ in range(1 if lam < 1e9 else 2):  # error after k steps ~ (lam * 1e-15)^(k+1)
             bc = _collocate(c, v0) if all_valid else wf * _collocate(c, v0)  # W B c (W = 1: B c)
             res = rhs - _collocate_t(bc, v0) - lam * _penalty_product(c)
-            c = c + cho_solve_banded(factor, res, check_finite=False)
+            c = c + _solve(factor, res)
     return q, c
+
+
+def _solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
+    """Solve U^T U c = rhs, U the upper banded Cholesky factor (LAPACK dpbtrs, what
+    ``scipy.linalg.cho_solve_banded`` calls, without its argument checks); rhs (m, k) is not modified."""
+    c, info = dpbtrs(factor, rhs, lower=0)
+    if info != 0:
+        raise LinAlgError(f"dpbtrs: illegal value in argument {-info}")
+    return np.asarray(c, dtype=np.float64)
 
 
 def _collocate(c: FloatArray, v: FloatArray) -> FloatArray:
