@@ -290,20 +290,20 @@ def plates_at_points(
     idx = np.arange(n_frames) * samples_per_frame
     raw_loaded = [(fm[:, 0:3] @ axes[2]) > threshold_n for fm, (axes, _) in zip(local, geometry, strict=True)]
     used = [k for k, on in enumerate(raw_loaded) if on.any()]
-    out = [_unloaded(n_frames) for _ in local]
     if not used:
-        return out
+        return [_unloaded(n_frames) for _ in local]
     # one pass over every used plate's channels (the filters work per column)
     stacked = local[used[0]] if len(used) == 1 else np.hstack([local[k] for k in used])
     both = to_point_rate(stacked, samples_per_frame, point_rate, spec)[:n_frames]
+    loaded: dict[int, Wrench] = {}
     for j, k in enumerate(used):
         axes, centre = geometry[k]
         pt = both[:, 6 * j : 6 * j + 6]
-        out[k] = lab_wrench(
+        loaded[k] = lab_wrench(
             pt[:, 0:3], pt[:, 3:6], axes=axes, centre_m=centre, threshold_n=threshold_n,
             also_loaded=raw_loaded[k][idx],
         )  # fmt: skip
-    return out
+    return [loaded[k] if k in loaded else _unloaded(n_frames) for k in range(len(local))]
 
 
 def _unloaded(n: int) -> Wrench:
