@@ -33,6 +33,7 @@ from scipy.signal import firwin, kaiserord, resample_poly
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
 from core.filtering import FilterSpec, lowpass
+from core.frames import cross
 from core.trial import ForcePlate, Side, Trial, Wrench
 
 SUPPORTED_TYPES = (1, 2, 3, 4)
@@ -138,7 +139,7 @@ def local_wrench(
     if plate_type == 1:
         out[:, 0:3] = ch[:, 0:3]
         p = np.column_stack([ch[:, 3], ch[:, 4], np.zeros(len(ch))])
-        out[:, 3:6] = np.cross(p, ch[:, 0:3])
+        out[:, 3:6] = cross(p, ch[:, 0:3])
         out[:, 5] += ch[:, 5]
         return out
     if plate_type == 3:
@@ -703,7 +704,8 @@ def foot_wrenches(trial: Trial, assignment: PlateAssignment) -> dict[Side, FootL
             if s == side:
                 cop = np.where(w.loaded[:, None], w.cop, 0.0)
                 f += w.force
-                m0 += np.cross(cop, w.force) + w.free_moment
+                m0 += cross(cop, w.force)
+                m0 += w.free_moment
                 hz += cop[:, 2] * w.force[:, 2]
                 on |= w.loaded
             elif s == "unusable" and side in assignment.involved.get(idx, ("left", "right")):
