@@ -96,8 +96,8 @@ def _ezc3d_read(ezc3d: Any, name: str) -> Any:
 def _lean_c3d(ezc3d: Any, name: str) -> dict[str, Any]:
     """What ``ezc3d.c3d(name)`` holds that read_c3d uses, from the same C++ reader and with the
     same values: header rates and first frame, points, residuals, analogs and the parameters
-    (converted per group on first access, as ``ezc3d.c3d`` converts them). The camera masks, the
-    rotations and the groups nothing asks for are never converted."""
+    (each converted on first look-up, as ``ezc3d.c3d`` converts it). The camera masks, the
+    rotations and the parameters nothing asks for are never converted."""
     sw = ezc3d.ezc3d
     c = sw.c3d(name, sw.Options(keepParametersTrailingSpaces=False, ignoreBadFormatting=False))
     h = c.header()
@@ -126,7 +126,7 @@ class _Parameters:
     def __getitem__(self, group: str) -> _Group:
         out = self._groups.get(group)
         if out is None:
-            out = self._groups[group] = _Group(self._sw, self._index[group])
+            out = self._groups[group] = _Group(self._sw, self._index[group], owner=self)
         return out
 
 
@@ -134,8 +134,9 @@ class _Group(Mapping[str, dict[str, Any]]):
     """One group's parameters by name; where a file repeats a group, the last one wins (as in
     ``ezc3d.c3d``). Names come from ezc3d only when iterated; values on first lookup."""
 
-    def __init__(self, sw: Any, groups: list[Any]) -> None:
-        self._sw, self._groups = sw, groups
+    def __init__(self, sw: Any, groups: list[Any], *, owner: _Parameters) -> None:
+        # The ezc3d groups are views into the C++ file object: the owner keeps it alive.
+        self._sw, self._groups, self._owner = sw, groups, owner
         self._values: dict[str, dict[str, Any]] = {}
         self._listed: dict[str, Any] | None = None  # name -> parameter, once iterated
 

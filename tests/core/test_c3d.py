@@ -427,3 +427,53 @@ def test_isolated_reader_survives_an_ezc3d_segfault():
     assert good.markers.labels == read_c3d(DATA / "type-2a.c3d").markers.labels
     with pytest.raises(C3DError, match="not a C3D"):
         read_c3d_isolated(b"nothing" * 200)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_parameters_converted_on_look_up_equal_ezc3d(name):
+    """The reader's lazily converted parameters hold, for every group and parameter of the file,
+    the value ``ezc3d.c3d`` gives; the first-number shortcut agrees with the converted value."""
+    import ezc3d
+
+    from core.io.c3d import _first_finite, _lean_c3d
+
+    reference = ezc3d.c3d(str(DATA / name))["parameters"]
+    lean = _lean_c3d(ezc3d, str(DATA / name))["parameters"]
+    by_name = _lean_c3d(ezc3d, str(DATA / name))["parameters"]  # looked up by name, never listed
+    listed = _lean_c3d(ezc3d, str(DATA / name))["parameters"]  # listed first, then looked up
+    for group, entries in reference.items():
+        if group == "__METADATA__":
+            continue
+        ours = lean[group]
+        assert set(ours) == {k for k in entries if k != "__METADATA__"}, group
+        assert list(listed[group]) == list(ours)
+        for key in ours:
+            mine, theirs = ours[key]["value"], entries[key]["value"]
+            if isinstance(theirs, np.ndarray):
+                assert isinstance(mine, np.ndarray) and mine.shape == theirs.shape, (group, key)
+                assert np.array_equal(mine, theirs, equal_nan=mine.dtype.kind == "f"), (group, key)
+            else:
+                assert list(mine) == list(theirs), (group, key)
+            first = _first_finite(mine)
+            assert ours.first_number(key) == first, (group, key)  # from the converted value
+            assert by_name[group].first_number(key) == first, (group, key)
+            assert listed[group].first_number(key) == first, (group, key)
+    with pytest.raises(KeyError):
+        lean["NO_SUCH_GROUP"]
+    with pytest.raises(KeyError):
+        lean["POINT"]["NO_SUCH_PARAMETER"]
+    assert lean["POINT"].first_number("NO_SUCH_PARAMETER") is None
+
+
+def test_a_parameter_group_keeps_the_file_it_reads_alive():
+    """A group looked up lazily must not outlive the ezc3d object behind it (that segfaulted)."""
+    import gc
+
+    import ezc3d
+
+    from core.io.c3d import _lean_c3d
+
+    group = _lean_c3d(ezc3d, str(DATA / "PiGKad_Motion.c3d"))["parameters"]["POINT"]
+    gc.collect()
+    assert len(group["LABELS"]["value"]) > 0
+    assert group.first_number("RATE") == 100.0
