@@ -25,6 +25,7 @@ the distal body ``BODIES[k]`` and ``model.joint_index[joint]`` is the slice of i
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -107,31 +108,36 @@ class TreeParams:
     offset_nz: tuple[tuple[bool, bool, bool], ...]
 
 
+def _nonzero3(v: np.ndarray | None) -> tuple[bool, bool, bool]:
+    """Which of the three components (first axis) of v hold a non-zero value (v None: none)."""
+    if v is None:
+        return False, False, False
+    rows = v.reshape(3, -1).tolist()
+    return any(rows[0]), any(rows[1]), any(rows[2])
+
+
 def _tree_params(
     body_dof: Mapping[str, int], offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray
 ) -> TreeParams:
     dofs = [body_dof[b] for b in BODIES]
     full = np.moveaxis(inertia[dofs], 0, -1)[..., None]  # (3, 3, 7, 1)
-    diagonal = not np.any(full[~np.eye(3, dtype=bool)])
+    diagonal = not np.any(full[_OFF_DIAGONAL])
     off: list[np.ndarray | None] = []
     for k in range(3):
         o = offsets[[6 + 3 * k, 15 + 3 * k]].T[:, :, None].copy()
-        off.append(o if np.any(o) else None)
-
-    def nonzero(v: np.ndarray | None) -> tuple[bool, bool, bool]:
-        if v is None:
-            return False, False, False
-        return bool(np.any(v[0])), bool(np.any(v[1])), bool(np.any(v[2]))
-
+        off.append(o if any(o.ravel().tolist()) else None)
     c = com[dofs].T[:, :, None].copy()
     return TreeParams(
         mass=mass[dofs][:, None].copy(),
         com=c,
         inertia=np.einsum("ii...->i...", full).copy() if diagonal else full.copy(),
         offset=tuple(off),
-        com_nz=nonzero(c),
-        offset_nz=tuple(nonzero(o) for o in off),
+        com_nz=_nonzero3(c),
+        offset_nz=tuple(_nonzero3(o) for o in off),
     )
+
+
+_OFF_DIAGONAL = ~np.eye(3, dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -189,38 +195,74 @@ def _vector3(value: object, name: str) -> np.ndarray:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ParameterError(name, "must be a 3-vector of numbers") from exc
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
+    if v.shape != (3,) or not all(math.isfinite(x) for x in v.tolist()):
         raise ParameterError(name, f"must be a finite 3-vector in m, got shape {v.shape}")
     return v
 
 
 def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass kg, com (3,) m, inertia (3, 3) kg·m² as given, not yet symmetrised), checked; the
+    checks on Python floats (a few numbers: cheaper than numpy calls)."""
     try:
         mass = float(p.mass_kg)
         com = np.asarray(p.com_m, dtype=float)
         inertia = np.asarray(p.inertia_kgm2, dtype=float)
     except (AttributeError, TypeError, ValueError) as exc:
         raise ParameterError(f"segments.{seg}", "needs mass_kg, com_m (3,) and inertia_kgm2 (3, 3)") from exc
-    if not np.isfinite(mass) or mass < 0:
+    if not math.isfinite(mass) or mass < 0:
         raise ParameterError(f"segments.{seg}.mass_kg", f"must be finite and >= 0 kg, got {mass}")
-    if com.shape != (3,) or not np.all(np.isfinite(com)):
+    if com.shape != (3,) or not all(math.isfinite(x) for x in com.tolist()):
         raise ParameterError(f"segments.{seg}.com_m", "must be a finite 3-vector in m")
-    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+    flat = inertia.ravel().tolist() if inertia.shape == (3, 3) else []
+    if not flat or not all(math.isfinite(x) for x in flat):
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be a finite 3x3 matrix in kg·m²")
-    scale = max(1.0, float(np.abs(inertia).max()))
-    if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
+    scale = max(1.0, max(abs(x) for x in flat))
+    asym = max(abs(flat[3 * i + j] - flat[3 * j + i]) for i in range(3) for j in range(3))
+    if asym > 1e-9 * scale:
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be symmetric")
-    return mass, com, 0.5 * (inertia + inertia.T)
+    return mass, com, inertia
 
 
 def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray) -> None:
     """Every (3, 3) tensor of ``inertia`` (n_bodies, 3, 3) kg·m² (symmetric) positive semi-definite:
-    one batched eigenvalue call; the first failing body is named."""
+    one batched eigenvalue call (none when every tensor is diagonal: its eigenvalues are the
+    diagonal); the first failing body is named."""
     scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
-    bad = np.linalg.eigvalsh(inertia).min(axis=1) < -1e-12 * scale
+    if np.any(inertia[:, _OFF_DIAGONAL]):
+        low = np.linalg.eigvalsh(inertia).min(axis=1)
+    else:
+        low = np.diagonal(inertia, axis1=1, axis2=2).min(axis=1)
+    bad = low < -1e-12 * scale
     if bad.any():
         seg = bodies[int(np.argmax(bad))]
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be positive semi-definite")
+
+
+def _structure() -> tuple[tuple[str, ...], tuple[int, ...], tuple[str, ...], tuple[int, ...],
+                          dict[str, slice], dict[str, int]]:
+    """The tree's fixed layout: dof names, parents, joint types, axes, joint -> dof slice and
+    body -> dof of its link (the same for every model; built once)."""
+    names: list[str] = ["root_ty", "root_tx", "root_tz", "root_ry", "root_rx", "root_rz"]
+    parents: list[int] = [-1, 0, 1, 2, 3, 4]
+    types: list[str] = ["prismatic"] * 3 + ["revolute"] * 3
+    axes: list[int] = [1, 0, 2, 1, 0, 2]
+    body_dof = {"upper_body": 5}
+    joint_index = {"root": slice(0, 6), "root_translation": slice(0, 3), "root_rotation": slice(3, 6)}
+    for side in SIDES:
+        for k, (joint, seg) in enumerate(zip(LEG_JOINTS, LEG_SEGMENTS, strict=True)):
+            first = len(names)
+            parent = body_dof["upper_body"] if k == 0 else first - 1
+            for m, ax in enumerate(TRIPLE_AXES):
+                names.append(f"{side}_{joint}_{'xyz'[ax]}")
+                parents.append(parent if m == 0 else first + m - 1)
+                types.append("revolute")
+                axes.append(ax)
+            joint_index[f"{side}_{joint}"] = slice(first, first + 3)
+            body_dof[f"{side}_{seg}"] = first + 2
+    return tuple(names), tuple(parents), tuple(types), tuple(axes), joint_index, body_dof
+
+
+_STRUCTURE = _structure()
 
 
 def build_model(
@@ -241,50 +283,38 @@ def build_model(
     if missing:
         raise ParameterError("offsets", "missing joint offsets for " + ", ".join(missing))
 
-    names: list[str] = ["root_ty", "root_tx", "root_tz", "root_ry", "root_rx", "root_rz"]
-    parents: list[int] = [-1, 0, 1, 2, 3, 4]
-    types: list[str] = ["prismatic"] * 3 + ["revolute"] * 3
-    axes: list[int] = [1, 0, 2, 1, 0, 2]
-    offs: list[np.ndarray] = [np.zeros(3) for _ in range(6)]
-    body_dof = {"upper_body": 5}
-    joint_index = {"root": slice(0, 6), "root_translation": slice(0, 3), "root_rotation": slice(3, 6)}
-    for side in SIDES:
-        for k, (joint, seg) in enumerate(zip(LEG_JOINTS, LEG_SEGMENTS, strict=True)):
-            first = len(names)
-            parent = body_dof["upper_body"] if k == 0 else first - 1
-            offset = _vector3(offsets[f"{side}_{joint}"], f"offsets.{side}_{joint}")
-            for m, ax in enumerate(TRIPLE_AXES):
-                names.append(f"{side}_{joint}_{'xyz'[ax]}")
-                parents.append(parent if m == 0 else first + m - 1)
-                types.append("revolute")
-                axes.append(ax)
-                offs.append(offset if m == 0 else np.zeros(3))
-            joint_index[f"{side}_{joint}"] = slice(first, first + 3)
-            body_dof[f"{side}_{seg}"] = first + 2
-
+    names, parents, types, axes, joint_index, body_dof = _STRUCTURE
     nq = len(names)
+    offsets_arr = np.zeros((nq, 3))
+    for side in SIDES:
+        for joint in LEG_JOINTS:
+            key = f"{side}_{joint}"
+            offsets_arr[joint_index[key].start] = _vector3(offsets[key], f"offsets.{key}")
     mass = np.zeros(nq)
     com = np.zeros((nq, 3))
     inertia = np.zeros((nq, 3, 3))
-    for body, dof in body_dof.items():
-        mass[dof], com[dof], inertia[dof] = _check_inertia(body, inertias[body])
-    _check_psd(tuple(body_dof), inertia[list(body_dof.values())])
-    offsets_arr = np.array(offs)
+    seg_dofs = list(body_dof.values())
+    checked = [_check_inertia(body, inertias[body]) for body in body_dof]
+    mass[seg_dofs] = [c[0] for c in checked]
+    com[seg_dofs] = np.array([c[1] for c in checked])
+    given = np.array([c[2] for c in checked])
+    inertia[seg_dofs] = 0.5 * (given + given.swapaxes(1, 2))
+    _check_psd(tuple(body_dof), inertia[seg_dofs])
     for arr in (offsets_arr, mass, com, inertia):
         arr.setflags(write=False)
     return ChainModel(
-        dof_names=tuple(names),
-        parents=tuple(parents),
-        joint_types=tuple(types),
-        axes=tuple(axes),
+        dof_names=names,
+        parents=parents,
+        joint_types=types,
+        axes=axes,
         offsets=offsets_arr,
         mass=mass,
         com=com,
         inertia=inertia,
         inertias=MappingProxyType({b: inertias[b] for b in BODIES}),
-        joint_index=MappingProxyType(joint_index),
+        joint_index=MappingProxyType(dict(joint_index)),
         body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
-        body_dof=MappingProxyType(body_dof),
+        body_dof=MappingProxyType(dict(body_dof)),
         tree=_tree_params(body_dof, offsets_arr, mass, com, inertia),
     )
 

@@ -244,18 +244,22 @@ def _collect_offset_motion(offset_motion: Mapping[str, Arrays3] | None, n: int) 
     if not offset_motion:
         return None
     first = {"hip": 0, "knee": 3, "ankle": 6}
-    out: dict[int, list[np.ndarray]] = {}
+    buf = np.empty((3, 3, 3, 2, n))  # [hip, knee, ankle][p, ṗ, p̈] (3, 2, n), one block for one NaN check
+    given: dict[int, set[int]] = {}  # joint (0 hip, 1 knee, 2 ankle) -> the sides filled in
     for joint, arrays in offset_motion.items():
         side, _, name = joint.partition("_")
         if side not in SIDES or name not in first:
             raise ParameterError("offset_motion", f"unknown leg joint {joint!r}")
-        k = first[name]
-        slot = out.setdefault(k, [np.full((3, 2, n), np.nan) for _ in range(3)])
+        j, s = first[name] // 3, SIDES.index(side)
         for i, a in enumerate(arrays):
-            slot[i][:, SIDES.index(side)] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
-    if any(np.isnan(a).all(axis=(0, 2)).any() for v in out.values() for a in v):
+            buf[j, i, :, s] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
+        given.setdefault(j, set()).add(s)
+    used = sorted(given)
+    if any(len(given[j]) < len(SIDES) for j in used) or np.isnan(
+        buf[used] if len(used) < 3 else buf
+    ).all(axis=(2, 4)).any():
         raise ParameterError("offset_motion", "give both sides of a joint, or neither")
-    return {k: (v[0], v[1], v[2]) for k, v in out.items()}
+    return {3 * j: (buf[j, 0], buf[j, 1], buf[j, 2]) for j in used}
 
 
 def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict[int, Load]:

@@ -17,6 +17,7 @@ at 0.626 of the trunk length (greater trochanter -> glenohumeral joint = 0.288·
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -94,6 +95,7 @@ HAT_RADIUS_FRACTION = 0.496
 # Proximal -> distal unit direction in each segment frame (thigh/shank: -z; foot: +x).
 DEFAULT_DISTAL_DIRECTION = {"thigh": np.array([0.0, 0.0, -1.0]), "shank": np.array([0.0, 0.0, -1.0]),
                             "foot": np.array([1.0, 0.0, 0.0])}
+_DEFAULT_DIRECTION = {k: v.tolist() for k, v in DEFAULT_DISTAL_DIRECTION.items()}
 
 _TOP_KEYS = {"table", "inertia", "segments", "added_masses"}
 _SEG_KEYS = {"mass_scale", "mass_kg", "com_fraction", "com_m", "radii_fraction", "inertia_kgm2",
@@ -122,7 +124,7 @@ def _num(value: Any, field: str, *, positive: bool = False, nonneg: bool = False
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ParameterError(field, f"must be a number, got {value!r}")
     v = float(value)
-    if not np.isfinite(v):
+    if not math.isfinite(v):
         raise ParameterError(field, "must be finite")
     if positive and v <= 0:
         raise ParameterError(field, f"must be > 0, got {v}")
@@ -214,17 +216,19 @@ def segment_parameters(
         thigh = 0.5 * (lengths["left_thigh"] + lengths["right_thigh"])
         lengths["upper_body"] = TRUNK_PER_HEIGHT / THIGH_PER_HEIGHT * thigh
 
-    directions = {}
+    # unit directions as Python floats: the per-segment sums below are a few numbers each, cheaper
+    # (and the same IEEE operations) in Python than as numpy calls
+    directions: dict[str, list[float]] = {}
     for seg in LEG_SEGMENTS:
         if distal_m is not None and seg in distal_m:
             d = _vec(distal_m[seg], f"distal_m.{seg}", (3,))
-            n = np.linalg.norm(d)
+            n = math.sqrt(d.dot(d))  # np.linalg.norm's value
             if n <= 0:
                 raise ParameterError(f"distal_m.{seg}", "distal end coincides with the origin")
-            directions[seg] = d / n
+            directions[seg] = [x / n for x in d.tolist()]
         else:
-            directions[seg] = DEFAULT_DISTAL_DIRECTION[_kind(seg)]
-    directions["upper_body"] = np.array([0.0, 0.0, 1.0])
+            directions[seg] = _DEFAULT_DIRECTION[_kind(seg)]
+    directions["upper_body"] = [0.0, 0.0, 1.0]
 
     out: dict[str, SegmentInertia] = {}
     base_mass: dict[str, float] = {}
@@ -244,22 +248,25 @@ def segment_parameters(
         if "mass_scale" in ov:
             mass *= _num(ov["mass_scale"], f + ".mass_scale", nonneg=True)
         if "com_m" in ov:
-            com = _vec(ov["com_m"], f + ".com_m", (3,))
+            com = _vec(ov["com_m"], f + ".com_m", (3,)).tolist()
         else:
             frac = _num(ov["com_fraction"], f + ".com_fraction") if "com_fraction" in ov else row.com
-            com = frac * length * directions[seg]
-        if np.linalg.norm(com) > 1.5 * length:
-            raise ParameterError(f + ".com", f"centre of mass {np.linalg.norm(com):.3f} m from the origin "
+            scale = frac * length
+            com = [scale * x for x in directions[seg]]
+        com_norm = math.sqrt(sum(x * x for x in com))
+        if com_norm > 1.5 * length:
+            raise ParameterError(f + ".com", f"centre of mass {com_norm:.3f} m from the origin "
                                  f"is far outside the segment (length {length:.3f} m)")
         if "inertia_kgm2" in ov:
             inertia = _inertia(ov["inertia_kgm2"], f + ".inertia_kgm2")
         else:
-            radii = _vec(ov["radii_fraction"], f + ".radii_fraction", (3,)) if "radii_fraction" in ov \
-                else np.asarray(row.radii)
-            if np.any(radii < 0):
+            radii = _vec(ov["radii_fraction"], f + ".radii_fraction", (3,)).tolist() if "radii_fraction" in ov \
+                else row.radii
+            if any(r < 0 for r in radii):
                 raise ParameterError(f + ".radii_fraction", "radii of gyration must be >= 0")
-            inertia = np.diag(mass * (radii * length) ** 2)
-        out[seg] = SegmentInertia(mass, np.asarray(com, dtype=float), inertia, length)
+            inertia = np.zeros((3, 3))
+            inertia.flat[::4] = [mass * ((r * length) * (r * length)) for r in radii]  # m (r L)², diagonal
+        out[seg] = SegmentInertia(mass, np.array(com, dtype=float), inertia, length)
 
     # mass_scale is a what-if (the paper's x0/x1/x2 study) and may exceed the body mass; the
     # masses themselves (table or mass_kg) may not.
@@ -286,7 +293,7 @@ def segment_parameters(
         m_add = _num(am["mass_kg"], f + ".mass_kg", nonneg=True)
         base = out[seg]
         frac = _num(am.get("position_fraction", 0.5), f + ".position_fraction")
-        pos = frac * base.length_m * directions[seg]
+        pos = frac * base.length_m * np.array(directions[seg])
         if "offset_m" in am:
             pos = pos + _vec(am["offset_m"], f + ".offset_m", (3,))
         if np.linalg.norm(pos) > 1.5 * base.length_m:
