@@ -19,6 +19,7 @@ depend on the rigid chain's constant segment lengths.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -696,6 +697,27 @@ def _side_outputs(
     )
 
 
+def _mean(x: list[float]) -> float:
+    """float(np.mean(x)) for a short list (np.mean sums fewer than 8 values one after another)."""
+    if len(x) >= 8:
+        return float(np.mean(x))
+    total = 0.0
+    for v in x:
+        total += v
+    return total / len(x)
+
+
+def _sd(x: list[float]) -> float:
+    """float(np.std(x, ddof=1)) for a list of at least two values (the same operations)."""
+    if len(x) >= 8:
+        return float(np.std(x, ddof=1))
+    mean = _mean(x)
+    total = 0.0
+    for v in x:
+        total += (v - mean) * (v - mean)
+    return math.sqrt(total / (len(x) - 1))
+
+
 def _cycles(
     state: KinematicState,
     side: str,
@@ -726,36 +748,43 @@ def _cycles(
         return out
 
     out: list[dict[str, Any]] = []
-    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= t[0] and c.end_s <= t[-1]]
-    resampled = list(cyc.resample_cycles(t, curves, np.array([c.start_s for c in inside_t]),
-                                         np.array([c.end_s for c in inside_t]))) if inside_t else []
-    for c, mat in zip(inside_t, resampled, strict=True):
-        t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
-        # the closing strike belongs to the next cycle: validity is judged on [t0, t1)
-        inside = (t >= t0) & (t < t1)
+    first_t, last_t = float(t[0]), float(t[-1])
+    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= first_t and c.end_s <= last_t]
+    starts = np.array([c.start_s for c in inside_t])
+    ends = np.array([c.end_s for c in inside_t])
+    resampled = cyc.resample_cycles(t, curves, starts, ends) if inside_t else np.empty((0, 101, col))
+    if inside_t:
+        # the closing strike belongs to the next cycle: validity is judged on the frames of
+        # [t0, t1) (t increases), i.e. [searchsorted(t0), searchsorted(t1)), by counting invalid ones
+        bad = np.concatenate(([0], np.cumsum(~valid)))
+        lo_hi = bad[np.searchsorted(t, np.concatenate((starts, ends)))].tolist()
+        ok = [a == b for a, b in zip(lo_hi[: len(inside_t)], lo_hi[len(inside_t):], strict=True)]
+    for i, c in enumerate(inside_t):
+        off = c.foot_off_pct
         entry: dict[str, Any] = {
-            "start_s": float(t0),
-            "end_s": float(t1),
+            "start_s": float(c.start_s),
+            "end_s": float(c.end_s),
             "foot_off_pct": None if off is None else float(off),
-            "valid": bool(np.all(valid[inside])),
+            "valid": ok[i],
         }
-        entry.update(split(mat))
+        entry.update(split(resampled[i]))
         out.append(entry)
     n_valid = sum(1 for c in out if c["valid"])
     mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
     sd: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
-    mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
-    sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
+    mean["foot_off_pct"] = _mean(offs) if offs else None
+    sd["foot_off_pct"] = _sd(offs) if len(offs) > 1 else None
     # angles average every cycle, kinetics only the cycles whose every frame had a valid moment;
     # each set's mean and SD over its own columns only (angles first in ``curves``)
     n_ang = sum(hi - lo for key, _, lo, hi, _ in layout if key == "angles_deg")
     if out:
         parts = []
-        for use_all, lo, hi in ((True, 0, n_ang), (False, n_ang, curves.shape[1])):
-            use = [m[:, lo:hi] for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
+        kept = [i for i, c in enumerate(out) if c["valid"]]
+        for use, lo, hi in ((resampled[:, :, :n_ang], 0, n_ang),
+                            (resampled[kept, :, n_ang:] if kept else None, n_ang, curves.shape[1])):
             nan = np.full((101, hi - lo), np.nan)  # no cycle: NaN curves, shaped as the cycles' curves
-            parts.append(cyc.mean_sd(np.stack(use)) if use else (nan, nan))
+            parts.append(cyc.mean_sd(use) if use is not None else (nan, nan))
         m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
         for key in groups:
             mean[key], sd[key] = m_sd[0][key], m_sd[1][key]

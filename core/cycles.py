@@ -6,7 +6,9 @@ Times are capture times in s (``core.trial.Markers.time_s``); a cycle's grid has
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
+from functools import lru_cache
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -73,7 +75,7 @@ def split_cycles(
     for e in events:
         if e.side != side or (source is not None and e.source != source):
             continue
-        if not np.isfinite(e.time_s):
+        if not math.isfinite(e.time_s):
             continue
         item = (float(e.time_s), SOURCE_PRIORITY.get(e.source, 9))
         (strikes if e.kind == "foot_strike" else offs).append(item)
@@ -88,9 +90,17 @@ def split_cycles(
     return cycles
 
 
+@lru_cache(maxsize=8)
+def _unit_grid(n_points: int) -> np.ndarray:
+    """np.linspace(0, 1, n_points), read-only (built once per size)."""
+    g = np.linspace(0.0, 1.0, n_points)
+    g.setflags(write=False)
+    return g
+
+
 def cycle_grid(t0: float, t1: float, n_points: int = 101) -> np.ndarray:
     """(n_points,) s: the times of 0..100 % of [t0, t1]."""
-    return t0 + (t1 - t0) * np.linspace(0.0, 1.0, n_points)
+    return t0 + (t1 - t0) * _unit_grid(n_points)
 
 
 def resample_cycle(
@@ -149,7 +159,7 @@ def resample_cycles(
         raise ParameterError("ends", f"starts and ends differ in length: {t0.size} and {t1.size}")
     for a, b in zip(t0.tolist(), t1.tolist(), strict=True):
         _check_cycle(a, b)
-    grid = (t0[:, None] + (t1 - t0)[:, None] * np.linspace(0.0, 1.0, n_points)).reshape(-1)  # cycle_grid's
+    grid = (t0[:, None] + (t1 - t0)[:, None] * _unit_grid(n_points)).reshape(-1)  # cycle_grid's
     out = _linear(t, y.reshape(t.size, -1), grid)[0]
     out[(grid < t[0]) | (grid > t[-1])] = np.nan
     return out.reshape((t0.size, n_points, *y.shape[1:]))
@@ -162,13 +172,13 @@ def _check_signal(t: np.ndarray, y: np.ndarray, n_points: int) -> tuple[np.ndarr
         raise ParameterError("t", f"t must be (n,) with n >= 2 and y (n, ...); got {t.shape} and {y.shape}")
     if n_points < 2:
         raise ParameterError("n_points", "must be >= 2")
-    if np.any(np.diff(t) <= 0):
+    if (t[1:] <= t[:-1]).any():
         raise ParameterError("t", "sample times must increase")
     return t, y
 
 
 def _check_cycle(t0: float, t1: float) -> None:
-    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+    if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
         raise ParameterError("t1", f"the cycle must end after it starts, got [{t0}, {t1}]")
 
 
