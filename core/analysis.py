@@ -356,6 +356,12 @@ def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np
     return state
 
 
+def _nan_to_num(x: np.ndarray) -> np.ndarray:
+    """np.nan_to_num(x) (a new array): a copy when every value is finite, which skips its masks."""
+    a = np.asarray(x, dtype=float)
+    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
+
+
 def _foot_attachment(
     poses: SegmentPoses, loads: Mapping[Any, Any], n: int
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -367,14 +373,14 @@ def _foot_attachment(
         if load is None:
             out[side] = (np.zeros((n, 3)), np.zeros((n, 3)))
             continue
-        force = np.nan_to_num(load.force)
+        force = _nan_to_num(load.force)
         cop = load.cop
         arm = np.where(np.isfinite(cop), cop - pose.origin, 0.0)
-        moment = cross(arm, force) + np.nan_to_num(load.free_moment)
+        moment = cross(arm, force) + _nan_to_num(load.free_moment)
         rt = np.swapaxes(pose.rotation, 1, 2)
         f_local = np.einsum("nij,nj->ni", rt, force)
         m_local = np.einsum("nij,nj->ni", rt, moment)
-        out[side] = (np.nan_to_num(f_local), np.nan_to_num(m_local))
+        out[side] = (_nan_to_num(f_local), _nan_to_num(m_local))
     return out
 
 
@@ -788,10 +794,11 @@ def _cycles(
         m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
         for key in groups:
             mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
-    else:  # no cycle at all: 101 NaN points per curve
+    else:  # no cycle at all: 101 NaN points per curve (rows of one NaN block, each its own memory)
+        rows = iter(np.full((2 * len(layout), 101), np.nan))
         for key, group in groups.items():
-            mean[key] = {j: np.full(101, np.nan) for j in group}
-            sd[key] = {j: np.full(101, np.nan) for j in group}
+            mean[key] = {j: next(rows) for j in group}
+            sd[key] = {j: next(rows) for j in group}
     return out, mean, sd
 
 

@@ -7,6 +7,7 @@ shank at the knee centre, foot at the ankle centre. Lengths in m. See docs/kinem
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
@@ -199,10 +200,17 @@ def file_points_missing(trial: Trial) -> dict[str, list[str]]:
         if seg.endswith("shank") or seg.endswith("foot"):
             need.append(code[0] + ("FEO" if seg.endswith("shank") else "TIO"))  # our origin
         gone = [lab for lab in need if lab not in trial.segment_points
-                or not np.isfinite(trial.segment_points[lab]).any()]
+                or not _any_finite(trial.segment_points[lab])]
         if gone:
             missing[seg] = gone
     return missing
+
+
+def _any_finite(x: np.ndarray) -> bool:
+    """np.isfinite(x).any() of a (n, 3) series; a finite first frame answers without numpy."""
+    if x.size and all(math.isfinite(v) for v in x[0].tolist()):
+        return True
+    return bool(np.isfinite(x).any())
 
 
 def poses_from_file(trial: Trial) -> SegmentPoses:
@@ -264,7 +272,14 @@ def ankle_axis_torsion(shank: Pose, ankle_marker: np.ndarray, side: str) -> floa
     a, b = local[:, 0], local[:, 1]
     tau = np.arctan2(-a, b) if side == "left" else np.arctan2(a, -b)
     tau = tau[np.isfinite(tau)]
-    return float(np.median(tau)) if tau.size else 0.0
+    return median(tau) if tau.size else 0.0
+
+
+def median(x: np.ndarray) -> float:
+    """np.median of a 1-D array without NaN (one sort; the same value: the middle element, or
+    the mean of the two middle ones)."""
+    s = np.sort(x)
+    return float((s[(s.size - 1) // 2] + s[s.size // 2]) / 2.0)
 
 
 # --- entry point --------------------------------------------------------------------------------
