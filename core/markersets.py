@@ -131,8 +131,28 @@ def resolve_labels(
     marker_set: "auto" (detected; "none" if nothing matches: labels are taken as CGM names), a
     key of MARKER_SETS, or "none". label_map: the user's lab label -> CGM name, applied over the
     set's names (exact label first, then case/space-insensitive); a CGM name the user assigns
-    is not also taken from the built-in map.
+    is not also taken from the built-in map. Depends on the labels only: cached.
     """
+    try:
+        key = (tuple(labels), tuple(label_map.items()) if label_map else (), marker_set)
+        hash(key)
+    except TypeError:  # unhashable entries: checked (and refused) by the uncached path
+        return _resolve_labels(labels, label_map=label_map, marker_set=marker_set)
+    name, mapping = _resolve_cached(*key)
+    return name, dict(mapping)
+
+
+@lru_cache(maxsize=64)
+def _resolve_cached(
+    labels: tuple[str, ...], label_map: tuple[tuple[str, str], ...], marker_set: str
+) -> tuple[str, dict[str, str]]:
+    return _resolve_labels(labels, label_map=dict(label_map) or None, marker_set=marker_set)
+
+
+def _resolve_labels(
+    labels: Sequence[str], *, label_map: Mapping[str, str] | None = None, marker_set: str = "auto"
+) -> tuple[str, dict[str, str]]:
+    """:func:`resolve_labels` without the cache."""
     if marker_set == "auto":
         found = detect_marker_set(labels)
         name = found.name if found else "none"
@@ -563,7 +583,8 @@ def poses_from_markers(
             offsets[key_t] = offset_assumed[key_t] = 0.0
         tau = offsets[key_t]
         torsion[side] = tau
-        shank = c["ankle_axes"] @ _rot_axis(2, -tau)
+        # no torsion: the shank frame is the ankle axes (Rot(z, 0) = I, the product is skipped)
+        shank = c["ankle_axes"] @ _rot_axis(2, -tau) if tau else c["ankle_axes"].copy()
         spf, sro = f"{side}_static_plantar_flexion", f"{side}_static_rotation_offset"
         if spf not in offsets and sro not in offsets and all(s + x in m for x in ("HEE", "FMH", "VMH")):
             foot = anatomical_foot(m[s + "HEE"], m[s + "TOE"], c["ankle_axes"])
