@@ -23,9 +23,10 @@ Method (docs/kinematics.md has the details and citations):
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -391,13 +392,14 @@ def chord(a: np.ndarray, b: np.ndarray, c: np.ndarray, delta: float) -> np.ndarr
     """PiG's chord function: the point D, (n, 3) m, in the plane (a, b, c) with |D - c| = delta,
     (b - D) ⊥ (c - D), on the side of line b-c away from the wand ``a``.
 
-    a: wand marker, b: proximal joint centre, c: lateral marker at the joint; (n, 3) m.
+    a: wand marker, b: proximal joint centre, c: lateral marker at the joint; (n, 3) m (or
+    stacked (k, n, 3) with delta (k, 1, 1): k constructions at once, the same values).
     """
     bc = b - c
     n_bc = norm(bc)
     e1 = bc / n_bc
     ac = a - c
-    perp = ac - np.sum(ac * e1, axis=1, keepdims=True) * e1
+    perp = ac - np.sum(ac * e1, axis=-1, keepdims=True) * e1
     e2 = perp / norm(perp)
     cos_t = np.clip(delta / n_bc, -1.0, 1.0)
     sin_t = np.sqrt(1.0 - cos_t**2)
@@ -432,8 +434,9 @@ def uncorrected_foot(ajc: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -
     """(n, 3, 3) PiG's uncorrected foot axes (x dorsal, y left, z toe->ankle), before offsets.
 
     ajc, toe: (n, 3) m; ankle_axes: (n, 3, 3) the torsioned tibia (its y is the ankle axis).
+    Stacked (k, n, ...) inputs give k feet at once.
     """
-    return frame_from_z_y(ajc - toe, ankle_axes[:, :, 1])
+    return frame_from_z_y(ajc - toe, ankle_axes[..., 1])
 
 
 def static_correction(plantar_flexion: float, rotation_offset: float, side_sign: float) -> np.ndarray:
@@ -448,14 +451,15 @@ def anatomical_foot(heel: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -
     """(n, 3, 3) our foot axes from the tracked heel: x = toe - heel, y the ankle axis (the y of
     ``ankle_axes``, the torsioned tibia) made orthogonal to x, z = x × y (up).
 
-    heel: calcaneus, toe: mid metatarsal heads; (n, 3) m. This is Plug-in Gait's static-corrected
-    foot rebuilt every frame (the heel is tracked in walking), so no static offsets are needed.
+    heel: calcaneus, toe: mid metatarsal heads; (n, 3) m (or stacked (k, n, 3): k feet). This is
+    Plug-in Gait's static-corrected foot rebuilt every frame (the heel is tracked in walking), so
+    no static offsets are needed.
     (The line of the metatarsal heads as y was tried: it puts the standing foot of GaitCalib at
     10-11° of inversion; see docs/kinematics.md.)
     """
     ex = _unit(toe - heel)
-    ez = _unit(cross(ex, ankle_axes[:, :, 1]))
-    return np.stack([ex, cross(ez, ex), ez], axis=2)
+    ez = _unit(cross(ex, ankle_axes[..., 1]))
+    return np.stack([ex, cross(ez, ex), ez], axis=-1)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -493,33 +497,58 @@ def static_offsets_from_trial(static: Trial, *, label_map: Mapping[str, str] | N
     return out
 
 
+def _batched(fn: Callable[..., np.ndarray], args: list[tuple[Any, ...]]) -> list[np.ndarray]:
+    """[fn(*a) for a in args] in one call of ``fn`` on the stacked arguments (fn works frame by
+    frame, so each result is the same): fewer numpy calls for the two legs."""
+    if len(args) == 1:
+        return [fn(*args[0])]
+    stacked = [np.stack(col) if isinstance(col[0], np.ndarray) else np.array(col).reshape(-1, 1, 1)
+               for col in zip(*args, strict=True)]
+    return list(fn(*stacked))
+
+
 def _leg_chain(m: _Named, subject: Subject, offsets: Mapping[str, float]) -> dict:
     val, assumed = anthropometrics(m, subject)
     axes = pelvis_axes(m)
     hips = davis_hip_centres(m, axes, val, subject)
     r = 0.5 * val["marker_diameter_m"]
     out: dict = {"pelvis_axes": axes, "val": val, "assumed": assumed, "methods": {}}
+    kjc: dict[str, np.ndarray] = {}
+    ajc: dict[str, np.ndarray] = {}
+    chords = []
     for side, s, sign in SIDES:
-        hjc = hips[side]
         if s + "KNM" in m:
-            kjc = 0.5 * (m[s + "KNE"] + m[s + "KNM"])
+            kjc[side] = 0.5 * (m[s + "KNE"] + m[s + "KNM"])
             out["methods"][f"{side}_knee"] = "midpoint of lateral and medial epicondyle markers"
         else:
             thigh_rot = -sign * offsets.get(f"{side}_thigh_rotation", 0.0)
-            thi = rotate_about(m[s + "THI"], m[s + "KNE"], hjc, thigh_rot)
-            kjc = chord(thi, hjc, m[s + "KNE"], 0.5 * val[f"knee_width_{side}_m"] + r)
+            thi = rotate_about(m[s + "THI"], m[s + "KNE"], hips[side], thigh_rot)
+            chords.append((side, (thi, hips[side], m[s + "KNE"], 0.5 * val[f"knee_width_{side}_m"] + r)))
             out["methods"][f"{side}_knee"] = "chord (Plug-in Gait: thigh wand, knee width)"
-        thigh = frame_from_z_y(hjc - kjc, sign * (m[s + "KNE"] - kjc))
+    if chords:
+        kjc.update(zip([c[0] for c in chords], _batched(chord, [c[1] for c in chords]), strict=True))
+    chords = []
+    for side, s, sign in SIDES:
         if s + "MED" in m:
-            ajc = 0.5 * (m[s + "ANK"] + m[s + "MED"])
+            ajc[side] = 0.5 * (m[s + "ANK"] + m[s + "MED"])
             out["methods"][f"{side}_ankle"] = "midpoint of lateral and medial malleolus markers"
         else:
             shank_rot = -sign * offsets.get(f"{side}_shank_rotation", 0.0)
-            tib = rotate_about(m[s + "TIB"], m[s + "ANK"], kjc, shank_rot)
-            ajc = chord(tib, kjc, m[s + "ANK"], 0.5 * val[f"ankle_width_{side}_m"] + r)
+            tib = rotate_about(m[s + "TIB"], m[s + "ANK"], kjc[side], shank_rot)
+            chords.append((side, (tib, kjc[side], m[s + "ANK"], 0.5 * val[f"ankle_width_{side}_m"] + r)))
             out["methods"][f"{side}_ankle"] = "chord (Plug-in Gait: shank wand, ankle width)"
-        ankle_axes = frame_from_z_y(kjc - ajc, sign * (m[s + "ANK"] - ajc))
-        out[side] = {"hjc": hjc, "kjc": kjc, "ajc": ajc, "thigh": thigh, "ankle_axes": ankle_axes}
+    if chords:
+        ajc.update(zip([c[0] for c in chords], _batched(chord, [c[1] for c in chords]), strict=True))
+    # thigh and ankle axes of both legs in one call
+    frames = _batched(frame_from_z_y, [
+        arg for side, s, sign in SIDES for arg in (
+            (hips[side] - kjc[side], sign * (m[s + "KNE"] - kjc[side])),
+            (kjc[side] - ajc[side], sign * (m[s + "ANK"] - ajc[side])),
+        )
+    ])
+    for i, (side, _, _) in enumerate(SIDES):
+        out[side] = {"hjc": hips[side], "kjc": kjc[side], "ajc": ajc[side], "thigh": frames[2 * i],
+                     "ankle_axes": frames[2 * i + 1]}
     return out
 
 
@@ -576,18 +605,18 @@ def poses_from_markers(
     hip_mid = 0.5 * (chain["left"]["hjc"] + chain["right"]["hjc"])
     poses["pelvis"] = Pose(origin=hip_mid, rotation=chain["pelvis_axes"])
     methods["hip"] = "Davis et al. (1991) regression, Plug-in Gait constants"
-    for side, s, sign in SIDES:
+    tracked: list[tuple[str, tuple[np.ndarray, ...]]] = []  # sides with the tracked-heel foot
+    pig: list[tuple[str, tuple[np.ndarray, ...]]] = []  # sides with PiG's foot
+    signs = {side: sign for side, _, sign in SIDES}
+    for side, s, _ in SIDES:
         c = chain[side]
         key_t = f"{side}_tibial_torsion"
         if key_t not in offsets:
             offsets[key_t] = offset_assumed[key_t] = 0.0
-        tau = offsets[key_t]
-        torsion[side] = tau
-        # no torsion: the shank frame is the ankle axes (Rot(z, 0) = I, the product is skipped)
-        shank = c["ankle_axes"] @ _rot_axis(2, -tau) if tau else c["ankle_axes"].copy()
+        torsion[side] = offsets[key_t]
         spf, sro = f"{side}_static_plantar_flexion", f"{side}_static_rotation_offset"
         if spf not in offsets and sro not in offsets and all(s + x in m for x in ("HEE", "FMH", "VMH")):
-            foot = anatomical_foot(m[s + "HEE"], m[s + "TOE"], c["ankle_axes"])
+            tracked.append((side, (m[s + "HEE"], m[s + "TOE"], c["ankle_axes"])))
             methods[f"{side}_foot"] = "tracked heel: calcaneus -> mid metatarsal heads, y the ankle axis"
         else:
             for k in (spf, sro):
@@ -595,12 +624,27 @@ def poses_from_markers(
                     offsets[k] = offset_assumed[k] = 0.0
             src = "static trial" if spf in from_static else (
                 "subject" if spf in subj.static_offsets_rad else "nowhere (0 assumed)")
-            unc = uncorrected_foot(c["ajc"], m[s + "TOE"], c["ankle_axes"])
-            foot = unc @ static_correction(offsets[spf], offsets[sro], sign) @ PIG_FOOT_TO_OURS
+            pig.append((side, (c["ajc"], m[s + "TOE"], c["ankle_axes"])))
             methods[f"{side}_foot"] = f"Plug-in Gait: ankle -> toe with static offsets from {src}"
+    # each kind of foot for both legs in one call
+    feet: dict[str, np.ndarray] = {}
+    if tracked:
+        made = _batched(anatomical_foot, [t[1] for t in tracked])
+        feet.update(zip([t[0] for t in tracked], made, strict=True))
+    if pig:
+        uncorrected = _batched(uncorrected_foot, [t[1] for t in pig])
+        for (side, _), unc in zip(pig, uncorrected, strict=True):
+            correction = static_correction(offsets[f"{side}_static_plantar_flexion"],
+                                           offsets[f"{side}_static_rotation_offset"], signs[side])
+            feet[side] = unc @ correction @ PIG_FOOT_TO_OURS
+    for side, s, _ in SIDES:
+        c = chain[side]
+        tau = torsion[side]
+        # no torsion: the shank frame is the ankle axes (Rot(z, 0) = I, the product is skipped)
+        shank = c["ankle_axes"] @ _rot_axis(2, -tau) if tau else c["ankle_axes"].copy()
         poses[f"{side}_thigh"] = Pose(origin=c["hjc"], rotation=c["thigh"])
         poses[f"{side}_shank"] = Pose(origin=c["kjc"], rotation=shank)
-        poses[f"{side}_foot"] = Pose(origin=c["ajc"], rotation=foot)
+        poses[f"{side}_foot"] = Pose(origin=c["ajc"], rotation=feet[side])
         centres[f"{side}_hip"] = c["hjc"]
         centres[f"{side}_knee"] = c["kjc"]
         centres[f"{side}_ankle"] = c["ajc"]

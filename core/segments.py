@@ -260,8 +260,8 @@ def segment_parameters(
         if "inertia_kgm2" in ov:
             inertia = _inertia(ov["inertia_kgm2"], f + ".inertia_kgm2")
         else:
-            radii = _vec(ov["radii_fraction"], f + ".radii_fraction", (3,)).tolist() if "radii_fraction" in ov \
-                else row.radii
+            radii = _vec(ov["radii_fraction"], f + ".radii_fraction", (3,)).tolist() \
+                if "radii_fraction" in ov else row.radii
             if any(r < 0 for r in radii):
                 raise ParameterError(f + ".radii_fraction", "radii of gyration must be >= 0")
             inertia = np.zeros((3, 3))
