@@ -117,11 +117,14 @@ def _nonzero3(v: np.ndarray | None) -> tuple[bool, bool, bool]:
 
 
 def _tree_params(
-    body_dof: Mapping[str, int], offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray
+    body_dof: Mapping[str, int], offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray,
+    *, diagonal: bool | None = None,
 ) -> TreeParams:
+    """diagonal: every segment's inertia tensor is diagonal (computed when None)."""
     dofs = [body_dof[b] for b in BODIES]
-    full = np.moveaxis(inertia[dofs], 0, -1)[..., None]  # (3, 3, 7, 1)
-    diagonal = not np.any(full[_OFF_DIAGONAL])
+    full = inertia[dofs].transpose(1, 2, 0)[..., None]  # (3, 3, 7, 1)
+    if diagonal is None:
+        diagonal = not np.any(full[_OFF_DIAGONAL])
     off: list[np.ndarray | None] = []
     for k in range(3):
         o = offsets[[6 + 3 * k, 15 + 3 * k]].T[:, :, None].copy()
@@ -223,12 +226,45 @@ def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.n
     return mass, com, inertia
 
 
-def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray) -> None:
+def _segment_arrays(
+    bodies: tuple[str, ...], inertias: Mapping[str, SegmentInertia]
+) -> tuple[list[float], np.ndarray, np.ndarray]:
+    """Checked masses (kg), COMs (n_bodies, 3) m and inertias (n_bodies, 3, 3) kg·m² (as given) of
+    ``bodies``: batched checks, and :func:`_check_inertia` body by body (its error for the first
+    bad body) only when one fails."""
+    masses, coms, ins = [], [], []
+    for body in bodies:
+        p = inertias[body]
+        try:
+            masses.append(float(p.mass_kg))
+            coms.append(np.asarray(p.com_m, dtype=float))
+            ins.append(np.asarray(p.inertia_kgm2, dtype=float))
+        except (AttributeError, TypeError, ValueError):
+            break
+    ok = len(masses) == len(coms) == len(ins) == len(bodies) and all(
+        math.isfinite(m) and m >= 0 for m in masses) and all(c.shape == (3,) for c in coms) and all(
+        i.shape == (3, 3) for i in ins)
+    if ok:
+        com, inertia = np.array(coms), np.array(ins)
+        if np.isfinite(com).all() and np.isfinite(inertia).all():
+            scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
+            ok = not (np.abs(inertia - inertia.swapaxes(1, 2)).max(axis=(1, 2)) > 1e-9 * scale).any()
+        else:
+            ok = False
+    if not ok:
+        checked = [_check_inertia(body, inertias[body]) for body in bodies]
+        return [c[0] for c in checked], np.array([c[1] for c in checked]), np.array([c[2] for c in checked])
+    return masses, com, inertia
+
+
+def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray, *, diagonal: bool | None = None) -> None:
     """Every (3, 3) tensor of ``inertia`` (n_bodies, 3, 3) kg·m² (symmetric) positive semi-definite:
     one batched eigenvalue call (none when every tensor is diagonal: its eigenvalues are the
-    diagonal); the first failing body is named."""
+    diagonal; ``diagonal`` says so when already known); the first failing body is named."""
     scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
-    if np.any(inertia[:, _OFF_DIAGONAL]):
+    if diagonal is None:
+        diagonal = not np.any(inertia[:, _OFF_DIAGONAL])
+    if not diagonal:
         low = np.linalg.eigvalsh(inertia).min(axis=1)
     else:
         low = np.diagonal(inertia, axis1=1, axis2=2).min(axis=1)
@@ -294,12 +330,13 @@ def build_model(
     com = np.zeros((nq, 3))
     inertia = np.zeros((nq, 3, 3))
     seg_dofs = list(body_dof.values())
-    checked = [_check_inertia(body, inertias[body]) for body in body_dof]
-    mass[seg_dofs] = [c[0] for c in checked]
-    com[seg_dofs] = np.array([c[1] for c in checked])
-    given = np.array([c[2] for c in checked])
-    inertia[seg_dofs] = 0.5 * (given + given.swapaxes(1, 2))
-    _check_psd(tuple(body_dof), inertia[seg_dofs])
+    masses, coms, given = _segment_arrays(tuple(body_dof), inertias)
+    mass[seg_dofs] = masses
+    com[seg_dofs] = coms
+    sym = 0.5 * (given + given.swapaxes(1, 2))
+    inertia[seg_dofs] = sym
+    diagonal = not np.any(sym[:, _OFF_DIAGONAL])
+    _check_psd(tuple(body_dof), sym, diagonal=diagonal)
     for arr in (offsets_arr, mass, com, inertia):
         arr.setflags(write=False)
     return ChainModel(
@@ -315,7 +352,7 @@ def build_model(
         joint_index=MappingProxyType(dict(joint_index)),
         body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
         body_dof=MappingProxyType(dict(body_dof)),
-        tree=_tree_params(body_dof, offsets_arr, mass, com, inertia),
+        tree=_tree_params(body_dof, offsets_arr, mass, com, inertia, diagonal=diagonal),
     )
 
 
