@@ -587,9 +587,7 @@ def _dynamics(
     angles_chain = joint_angles_from_q(model, state.q)
     clinical = clinical_angles(angles_chain)
     omega_lab = matvec(data.rot, data.omega)
-    sides: dict[str, SideResult] = {}
-    for side in SIDES:
-        sides[side] = _side_outputs(model, data, tau, state, side, clinical, options, omega_lab)
+    sides = _side_outputs(model, data, tau, state, clinical, options, omega_lab)
 
     residual_force, residual_moment = root_residual(model, data)
     provenance = {
@@ -633,10 +631,17 @@ def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _masked(valid: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """x (j, n, ...) with NaN on the frames where valid (n,) is False; a new C-ordered array."""
+    """x (j, n, ...) with NaN on the frames where valid ((n,), or (j, n): per row) is False; a
+    new C-ordered array."""
     out = np.full(x.shape, np.nan)
-    np.copyto(out, x, where=valid.reshape((1, -1) + (1,) * (x.ndim - 2)))
+    mask = valid.reshape(1, -1) if valid.ndim == 1 else valid
+    np.copyto(out, x, where=mask.reshape(mask.shape + (1,) * (x.ndim - 2)))
     return out
+
+
+# clinical-plane signs per leg joint, in the order (left hip, knee, ankle, right hip, knee, ankle)
+_PLANE_SIGNS = np.array([[SAGITTAL_SIGN[joint], FRONTAL_SIGN[side], TRANSVERSE_SIGN[side]]
+                         for side in SIDES for joint in JOINTS]).T[:, :, None]  # (3 planes, 6 joints, 1)
 
 
 def _side_outputs(
@@ -644,63 +649,64 @@ def _side_outputs(
     data: Any,
     tau: np.ndarray,
     state: KinematicState,
-    side: str,
     clinical: Mapping[str, np.ndarray],
     options: AnalysisOptions,
     omega_lab: np.ndarray,
-) -> SideResult:
-    """One leg's outputs, its three joints at once. omega_lab: (3, n_bodies, n) rad/s, every
+) -> dict[str, SideResult]:
+    """Both legs' outputs, their six joints at once. omega_lab: (3, n_bodies, n) rad/s, every
     body's angular velocity in the lab (``spatial.matvec(data.rot, data.omega)``)."""
     mass = state.mass_kg
-    valid = state.base_valid[side] & np.all(np.isfinite(state.q), axis=1)
-    names = [f"{side}_{joint}" for joint in JOINTS]
+    finite_q = np.all(np.isfinite(state.q), axis=1)
+    valid = {side: state.base_valid[side] & finite_q for side in SIDES}
+    names = [f"{side}_{joint}" for side in SIDES for joint in JOINTS]
     ks = [model.joints.index(name) for name in names]
     prox = [model.body_index[model.proximal[name]] for name in names]
-    n = valid.shape[0]
-    # internal moments in the distal frame -> clinical planes, (3 joints, n, 3)
-    m_local = data.n_local[:, ks]  # (3 components, 3 joints, n)
-    planes = np.empty((len(JOINTS), n, 3))
-    for j, joint in enumerate(JOINTS):
-        np.multiply(SAGITTAL_SIGN[joint], m_local[1, j], out=planes[j, :, 0])
-        np.multiply(FRONTAL_SIGN[side], m_local[0, j], out=planes[j, :, 1])
-        np.multiply(TRANSVERSE_SIGN[side], m_local[2, j], out=planes[j, :, 2])
+    n = finite_q.shape[0]
+    nj = len(names)
+    # (6 joints, n) validity: each joint takes its side's
+    joint_valid = np.repeat(np.stack([valid[side] for side in SIDES]), len(JOINTS), axis=0)
+    # internal moments in the distal frame -> clinical planes, (6 joints, n, 3)
+    m_local = data.n_local[:, ks]  # (3 components, 6 joints, n)
+    planes = np.empty((nj, n, 3))
+    for plane, component in enumerate((1, 0, 2)):  # sagittal = My, frontal = Mx, transverse = Mz
+        np.multiply(_PLANE_SIGNS[plane], m_local[component], out=planes[:, :, plane])
     if options.convention == "external":
         planes = -planes
     if options.moment_frame != "distal":
         # resolved components (x, y, z) of the requested frame, not clinical planes
         planes = np.stack([joint_moments(model, data, name, frame=options.moment_frame,
                                          convention=options.convention) for name in names])
-    moments_all = _masked(valid, planes)
+    moments_all = _masked(joint_valid, planes)
     moments_kg_all = moments_all / mass
     first = model.joint_index[names[0]].start
-    taus_all = _masked(valid, tau[:, first : first + 9].reshape(n, 3, 3).transpose(1, 0, 2))
-    forces_all = _masked(valid, data.f_lab[:, ks].transpose(1, 2, 0))
-    w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 3 joints, n): ω_distal - ω_proximal, lab
-    powers_all = _masked(valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
-    angles = {joint: np.asarray(clinical[name]) for joint, name in zip(JOINTS, names, strict=True)}
-    moments = {joint: moments_all[j] for j, joint in enumerate(JOINTS)}
-    moments_kg = {joint: moments_kg_all[j] for j, joint in enumerate(JOINTS)}
-    taus = {joint: taus_all[j] for j, joint in enumerate(JOINTS)}
-    forces = {joint: forces_all[j] for j, joint in enumerate(JOINTS)}
-    powers = {joint: powers_all[j] for j, joint in enumerate(JOINTS)}
-
-    strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
-    offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
-    cycles, mean, sd = _cycles(state, side, angles, moments_kg, powers, valid)
-    return SideResult(
-        angles_deg=angles,
-        moments_nm=moments,
-        moments_nm_per_kg=moments_kg,
-        tau_nm=taus,
-        joint_forces_n=forces,
-        powers_w_per_kg=powers,
-        moment_valid=valid,
-        foot_strike_s=sorted(strikes),
-        foot_off_s=sorted(offs),
-        cycles=cycles,
-        cycle_mean=mean,
-        cycle_sd=sd,
-    )
+    taus_all = _masked(joint_valid, tau[:, first : first + 3 * nj].reshape(n, nj, 3).transpose(1, 0, 2))
+    forces_all = _masked(joint_valid, data.f_lab[:, ks].transpose(1, 2, 0))
+    w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 6 joints, n): ω_distal - ω_proximal, lab
+    powers_all = _masked(joint_valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
+    out: dict[str, SideResult] = {}
+    for i, side in enumerate(SIDES):
+        js = list(enumerate(JOINTS, start=i * len(JOINTS)))
+        angles = {joint: np.asarray(clinical[f"{side}_{joint}"]) for _, joint in js}
+        moments_kg = {joint: moments_kg_all[j] for j, joint in js}
+        powers = {joint: powers_all[j] for j, joint in js}
+        strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
+        offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
+        cycles, mean, sd = _cycles(state, side, angles, moments_kg, powers, valid[side])
+        out[side] = SideResult(
+            angles_deg=angles,
+            moments_nm={joint: moments_all[j] for j, joint in js},
+            moments_nm_per_kg=moments_kg,
+            tau_nm={joint: taus_all[j] for j, joint in js},
+            joint_forces_n={joint: forces_all[j] for j, joint in js},
+            powers_w_per_kg=powers,
+            moment_valid=valid[side],
+            foot_strike_s=sorted(strikes),
+            foot_off_s=sorted(offs),
+            cycles=cycles,
+            cycle_mean=mean,
+            cycle_sd=sd,
+        )
+    return out
 
 
 def _mean(x: list[float]) -> float:
