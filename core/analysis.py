@@ -753,10 +753,15 @@ def _cycles(
             col += flat.shape[1]
     curves = np.concatenate(blocks, axis=1)
 
+    # how each curve is cut from a (points, k) matrix: a column or a column range is already a view
+    # of the curve's shape; other shapes are reshaped
+    cuts = [(key, j, lo if shape == () else slice(lo, hi), None if len(shape) <= 1 else shape)
+            for key, j, lo, hi, shape in layout]
+
     def split(mat: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
         out: dict[str, dict[str, np.ndarray]] = {key: {} for key in groups}
-        for key, j, lo, hi, shape in layout:
-            out[key][j] = mat[:, lo:hi].reshape((mat.shape[0], *shape))
+        for key, j, ix, shape in cuts:
+            out[key][j] = mat[:, ix] if shape is None else mat[:, ix].reshape((mat.shape[0], *shape))
         return out
 
     out: list[dict[str, Any]] = []
