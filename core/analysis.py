@@ -304,12 +304,12 @@ def _segment_lengths(
     medians = nanmedian_columns(np.concatenate(list(local.values()), axis=1))  # one sort for every series
     offsets = {k: medians[3 * i : 3 * i + 3].copy() for i, k in enumerate(local)}
     lengths: dict[str, float] = {}
-    for side in SIDES:
-        lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
-        lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
-        lengths[f"{side}_foot"] = float(np.linalg.norm(offsets[f"{side}_toe"]))
-    if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
-        bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
+    for side in SIDES:  # |offset|: np.linalg.norm's value, sqrt(x·x)
+        for seg, joint in (("thigh", "knee"), ("shank", "ankle"), ("foot", "toe")):
+            x = offsets[f"{side}_{joint}"]
+            lengths[f"{side}_{seg}"] = math.sqrt(x.dot(x))
+    if not all(math.isfinite(v) and v > 0 for v in lengths.values()):
+        bad = [k for k, v in lengths.items() if not (math.isfinite(v) and v > 0)]
         raise ParameterError("segments", f"segment length could not be measured for {', '.join(bad)}")
     return offsets, lengths
 
@@ -340,9 +340,16 @@ def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np
     """(n,) int: 1 in stance, 0 in swing, -1 where the events do not tell."""
     ev = sorted((e for e in events if e.side == side), key=lambda e: e.time_s)
     state = np.full(time_s.shape, -1, dtype=np.int8)
-    for a, b in zip(ev, ev[1:], strict=False):
-        sel = (time_s >= a.time_s) & (time_s < b.time_s)
-        state[sel] = 1 if a.kind == "foot_strike" else 0
+    if len(ev) > 1 and time_s.ndim == 1 and all(math.isfinite(e.time_s) for e in ev) \
+            and bool((time_s[1:] > time_s[:-1]).all()):
+        # finite events, increasing times: the frames of [a, b) are searchsorted(a) .. searchsorted(b)
+        at = np.searchsorted(time_s, [e.time_s for e in ev]).tolist()
+        for i, a in enumerate(ev[:-1]):
+            state[at[i] : at[i + 1]] = 1 if a.kind == "foot_strike" else 0
+    else:
+        for a, b in zip(ev, ev[1:], strict=False):
+            sel = (time_s >= a.time_s) & (time_s < b.time_s)
+            state[sel] = 1 if a.kind == "foot_strike" else 0
     if ev:
         last = ev[-1]
         sel = time_s >= last.time_s
@@ -356,10 +363,13 @@ def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np
     return state
 
 
-def _nan_to_num(x: np.ndarray) -> np.ndarray:
-    """np.nan_to_num(x) (a new array): a copy when every value is finite, which skips its masks."""
+def _nan_to_num(x: np.ndarray, *, copy: bool = True) -> np.ndarray:
+    """np.nan_to_num(x, copy=copy): x itself (or its copy) when every value is finite, which skips
+    numpy's masks."""
     a = np.asarray(x, dtype=float)
-    return a.copy() if np.isfinite(a).all() else np.nan_to_num(a)
+    if np.isfinite(a).all():
+        return a.copy() if copy else a
+    return np.nan_to_num(a, copy=copy)
 
 
 def _foot_attachment(
@@ -380,7 +390,7 @@ def _foot_attachment(
         rt = np.swapaxes(pose.rotation, 1, 2)
         f_local = np.einsum("nij,nj->ni", rt, force)
         m_local = np.einsum("nij,nj->ni", rt, moment)
-        out[side] = (_nan_to_num(f_local), _nan_to_num(m_local))
+        out[side] = (_nan_to_num(f_local, copy=False), _nan_to_num(m_local, copy=False))
     return out
 
 
