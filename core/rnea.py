@@ -38,6 +38,7 @@ moment. The external moment is its negative. See docs/dynamics.md.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -96,30 +97,60 @@ def external_load_local(
 ALL = (True, True, True)
 
 
+@lru_cache(maxsize=64)
+def _cross_terms(
+    nz_a: tuple[bool, bool, bool], nz_b: tuple[bool, bool, bool]
+) -> tuple[list[int], list[int], list[int], int]:
+    """The products of a × b that may be non-zero: (rows of out, of a, of b, how many are added),
+    the added ones (out[i] += a[j] b[k]) before the subtracted ones (out[i] -= a[k] b[j])."""
+    plus = [(i, j, k) for i, j, k in _CYCLIC if nz_a[j] and nz_b[k]]
+    minus = [(i, k, j) for i, j, k in _CYCLIC if nz_a[k] and nz_b[j]]
+    rows = plus + minus
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows], len(plus)
+
+
+_CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+
+
 def _add_cross(
-    out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray,
+    out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray | None = None,
     nz_a: tuple[bool, bool, bool] = ALL, nz_b: tuple[bool, bool, bool] = ALL,
 ) -> None:
-    """out += a × b, component-major (3, *batch), broadcasting; tmp: scratch of out[0]'s shape.
-    nz_a, nz_b: the components that may be non-zero (products with a zero one are skipped)."""
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        if nz_a[j] and nz_b[k]:
-            out[i] += np.multiply(a[j], b[k], out=tmp)
-        if nz_a[k] and nz_b[j]:
-            out[i] -= np.multiply(a[k], b[j], out=tmp)
+    """out += a × b, component-major (3, *batch), broadcasting. nz_a, nz_b: the components that
+    may be non-zero (products with a zero one are skipped). Every product in one numpy call; each
+    component still gets out[i] + a[j] b[k] - a[k] b[j] in that order (the same sums as one
+    component at a time). tmp: unused (kept for the callers' signature)."""
+    rows, ra, rb, n_plus = _cross_terms(nz_a, nz_b)
+    if not rows:
+        return
+    prod = np.multiply(a.take(ra, axis=0), b.take(rb, axis=0))
+    for sel, op in ((slice(0, n_plus), np.add), (slice(n_plus, len(rows)), np.subtract)):
+        ix = rows[sel]
+        if not ix:
+            continue
+        if ix == [0, 1, 2]:
+            op(out, prod[sel], out=out)
+        else:
+            out[ix] = op(out[ix], prod[sel])
 
 
 def _dot(
-    a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray, nz_b: tuple[bool, bool, bool] = ALL
+    a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray | None = None,
+    nz_b: tuple[bool, bool, bool] = ALL,
 ) -> np.ndarray:
-    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`."""
+    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`. The
+    products in one call, then summed in component order (the same sums). tmp: unused."""
     ks = [k for k in range(3) if nz_b[k]]
     if not ks:
         out[...] = 0.0
         return out
-    np.multiply(a[ks[0]], b[ks[0]], out=out)
-    for k in ks[1:]:
-        out += np.multiply(a[k], b[k], out=tmp)
+    prod = np.multiply(a, b) if len(ks) == 3 else np.multiply(a.take(ks, axis=0), b.take(ks, axis=0))
+    if len(ks) == 1:
+        np.copyto(out, prod[0])
+        return out
+    np.add(prod[0], prod[1], out=out)
+    if len(ks) == 3:
+        out += prod[2]
     return out
 
 
