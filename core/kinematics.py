@@ -73,15 +73,17 @@ def cardan_yxz(rotation: np.ndarray) -> np.ndarray:
     θ2 in [-π/2, π/2]. NaN in, NaN out.
     """
     r = np.asarray(rotation, dtype=float)
-    t1 = np.arctan2(r[..., 0, 2], r[..., 2, 2])
-    t2 = np.arctan2(-r[..., 1, 2], np.hypot(r[..., 1, 0], r[..., 1, 1]))
-    t3 = np.arctan2(r[..., 1, 0], r[..., 1, 1])
-    return np.stack([t1, t2, t3], axis=-1)
+    out = np.empty(r.shape[:-1])
+    np.arctan2(r[..., 0, 2], r[..., 2, 2], out=out[..., 0])
+    np.arctan2(-r[..., 1, 2], np.hypot(r[..., 1, 0], r[..., 1, 1]), out=out[..., 1])
+    np.arctan2(r[..., 1, 0], r[..., 1, 1], out=out[..., 2])
+    return out
 
 
-def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray) -> np.ndarray:
-    """Eq. 1: ``R_IJ = R_GI^T R_GJ``; both (n, 3, 3) segment-in-lab rotations -> (n, 3, 3)."""
-    return np.matmul(np.swapaxes(r_gi, -1, -2), r_gj)
+def relative_rotation(r_gi: np.ndarray, r_gj: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    """Eq. 1: ``R_IJ = R_GI^T R_GJ``; both (n, 3, 3) segment-in-lab rotations -> (n, 3, 3)
+    (written into ``out`` when given)."""
+    return np.matmul(np.swapaxes(r_gi, -1, -2), r_gj, out=out)
 
 
 def unwrap_nan(angles: np.ndarray) -> np.ndarray:
@@ -124,7 +126,8 @@ def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np
     table = getattr(poses, "poses", poses)
     torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
     names = ["upper_body"]
-    rotations = [_rotation_of(poses, "pelvis")]
+    pelvis = _rotation_of(poses, "pelvis")
+    pairs = []
     for joint, prox, dist in JOINTS:
         if prox in table and dist in table:  # type: ignore[operator]
             r_prox = _rotation_of(poses, prox)
@@ -132,9 +135,14 @@ def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np
             if joint.endswith("ankle") and torsion.get(side):
                 r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
             names.append(joint)
-            rotations.append(relative_rotation(r_prox, _rotation_of(poses, dist)))
-    # every joint's angles in one Cardan decomposition and one unwrap (both column by column)
-    angles = cardan_yxz(np.stack(rotations, axis=1))  # (n, joints, 3)
+            pairs.append((r_prox, _rotation_of(poses, dist)))
+    # every joint's rotation written into one (n, joints, 3, 3) array: one Cardan decomposition and
+    # one unwrap (both column by column)
+    rotations = np.empty((pelvis.shape[0], len(names), 3, 3))
+    rotations[:, 0] = pelvis
+    for i, (r_prox, r_dist) in enumerate(pairs, start=1):
+        relative_rotation(r_prox, r_dist, out=rotations[:, i])
+    angles = cardan_yxz(rotations)  # (n, joints, 3)
     flat = unwrap_nan(angles.reshape(angles.shape[0], -1))
     return {name: flat[:, 3 * i : 3 * i + 3] for i, name in enumerate(names)}
 
