@@ -219,10 +219,12 @@ def named_markers(trial: Trial, *, label_map: Mapping[str, str] | None = None,
     name, mapping = resolve_labels(trial.markers.labels, label_map=label_map, marker_set=marker_set)
     pos: dict[str, np.ndarray] = {}
     lab: dict[str, str] = {}
-    for i, label in enumerate(trial.markers.labels):
+    # every marker's (n, 3) view at once (iterating the marker axis)
+    series = list(np.asarray(trial.markers.positions, dtype=float).transpose(1, 0, 2))
+    for label, xyz in zip(trial.markers.labels, series, strict=True):
         cgm = mapping.get(label)
         if cgm is not None and cgm not in pos:
-            pos[cgm] = np.asarray(trial.markers.positions[:, i, :], dtype=float)
+            pos[cgm] = xyz
             lab[cgm] = label
     virtual = {}
     for s in "LR":
@@ -277,7 +279,9 @@ def _median_norms(
     One sort for every pair (np.median's values)."""
     if not pairs:
         return {}
-    d = np.concatenate([norm(m[a] - m[b]) for a, b in pairs], axis=1)
+    # every pair's differences in one (pairs, n, 3) array: one norm (frame by frame, the same values)
+    diff = np.subtract(np.stack([m[a] for a, _ in pairs]), np.stack([m[b] for _, b in pairs]))
+    d = norm(diff)[..., 0].T  # (n, pairs)
     return dict(zip(pairs, nanmedian_columns(d).tolist(), strict=True))
 
 
