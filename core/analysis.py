@@ -600,10 +600,11 @@ def _dynamics(
     sides = _side_outputs(model, data, tau, state, clinical, options, omega_lab)
 
     residual_force, residual_moment = root_residual(model, data)
+    options_d = options.as_dict()
     provenance = {
         "gaitid_version": _version(),
-        "options": options.as_dict(),
-        "filter": options.filter.as_dict(),
+        "options": options_d,
+        "filter": dict(options_d["filter"]),  # options.filter.as_dict() (flat: a copy will do)
         "table": table,
         "frames_source": state.meta.get("frames_source"),
         "marker_set": state.meta.get("marker_set"),
@@ -750,6 +751,16 @@ def _cycles(
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
     t = state.time_s
     groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
+    first_t, last_t = float(t[0]), float(t[-1])
+    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= first_t and c.end_s <= last_t]
+    if not inside_t:  # no cycle at all: 101 NaN points per curve (rows of one NaN block, each its own memory)
+        empty: dict[str, Any] = {"n_cycles": 0, "n_valid_cycles": 0, "foot_off_pct": None}
+        mean, sd = dict(empty), dict(empty)
+        rows = iter(np.full((2 * sum(len(g) for g in groups.values()), 101), np.nan))
+        for key, group in groups.items():
+            mean[key] = {j: next(rows) for j in group}
+            sd[key] = {j: next(rows) for j in group}
+        return [], mean, sd
     # every curve side by side in one (n, k) matrix: one resampling and one mean/SD per cycle set
     layout: list[tuple[str, str, int, int, tuple[int, ...]]] = []  # key, joint, columns, shape
     blocks = []
@@ -775,17 +786,14 @@ def _cycles(
         return out
 
     out: list[dict[str, Any]] = []
-    first_t, last_t = float(t[0]), float(t[-1])
-    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= first_t and c.end_s <= last_t]
     starts = np.array([c.start_s for c in inside_t])
     ends = np.array([c.end_s for c in inside_t])
-    resampled = cyc.resample_cycles(t, curves, starts, ends) if inside_t else np.empty((0, 101, col))
-    if inside_t:
-        # the closing strike belongs to the next cycle: validity is judged on the frames of
-        # [t0, t1) (t increases), i.e. [searchsorted(t0), searchsorted(t1)), by counting invalid ones
-        bad = np.concatenate(([0], np.cumsum(~valid)))
-        lo_hi = bad[np.searchsorted(t, np.concatenate((starts, ends)))].tolist()
-        ok = [a == b for a, b in zip(lo_hi[: len(inside_t)], lo_hi[len(inside_t):], strict=True)]
+    resampled = cyc.resample_cycles(t, curves, starts, ends)
+    # the closing strike belongs to the next cycle: validity is judged on the frames of [t0, t1)
+    # (t increases), i.e. [searchsorted(t0), searchsorted(t1)), by counting invalid ones
+    bad = np.concatenate(([0], np.cumsum(~valid)))
+    lo_hi = bad[np.searchsorted(t, np.concatenate((starts, ends)))].tolist()
+    ok = [a == b for a, b in zip(lo_hi[: len(inside_t)], lo_hi[len(inside_t):], strict=True)]
     for i, c in enumerate(inside_t):
         off = c.foot_off_pct
         entry: dict[str, Any] = {
@@ -805,21 +813,17 @@ def _cycles(
     # angles average every cycle, kinetics only the cycles whose every frame had a valid moment;
     # each set's mean and SD over its own columns only (angles first in ``curves``)
     n_ang = sum(hi - lo for key, _, lo, hi, _ in layout if key == "angles_deg")
-    if out:
-        parts = []
-        kept = [i for i, c in enumerate(out) if c["valid"]]
-        for use, lo, hi in ((resampled[:, :, :n_ang], 0, n_ang),
-                            (resampled[kept, :, n_ang:] if kept else None, n_ang, curves.shape[1])):
-            nan = np.full((101, hi - lo), np.nan)  # no cycle: NaN curves, shaped as the cycles' curves
-            parts.append(cyc.mean_sd(use) if use is not None else (nan, nan))
-        m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
-        for key in groups:
-            mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
-    else:  # no cycle at all: 101 NaN points per curve (rows of one NaN block, each its own memory)
-        rows = iter(np.full((2 * len(layout), 101), np.nan))
-        for key, group in groups.items():
-            mean[key] = {j: next(rows) for j in group}
-            sd[key] = {j: next(rows) for j in group}
+    parts = []
+    kept = [i for i, c in enumerate(out) if c["valid"]]
+    for use, lo, hi in ((resampled[:, :, :n_ang], 0, n_ang),
+                        (resampled[kept, :, n_ang:] if kept else None, n_ang, curves.shape[1])):
+        if use is None:  # no valid cycle: NaN curves, shaped as the cycles' curves
+            parts.append((np.full((101, hi - lo), np.nan), np.full((101, hi - lo), np.nan)))
+        else:
+            parts.append(cyc.mean_sd(use))
+    m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
+    for key in groups:
+        mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
     return out, mean, sd
 
 
