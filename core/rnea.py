@@ -110,39 +110,56 @@ def _cross_terms(
 
 
 _CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+_BATCH_MAX = 1024
+"""Largest row (elements of one component) for which :func:`_add_cross` and :func:`_dot` take
+all products in one call (measured: beyond it the gathered copies cost more than the calls saved)."""
 
 
 def _add_cross(
     out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray | None = None,
     nz_a: tuple[bool, bool, bool] = ALL, nz_b: tuple[bool, bool, bool] = ALL,
 ) -> None:
-    """out += a × b, component-major (3, *batch), broadcasting. nz_a, nz_b: the components that
-    may be non-zero (products with a zero one are skipped). Every product in one numpy call; each
-    component still gets out[i] + a[j] b[k] - a[k] b[j] in that order (the same sums as one
-    component at a time). tmp: unused (kept for the callers' signature)."""
+    """out += a × b, component-major (3, *batch), broadcasting; tmp: scratch of out[0]'s shape
+    (or None). nz_a, nz_b: the components that may be non-zero (products with a zero one are
+    skipped). Small batches: every product in one numpy call; each component still gets
+    out[i] + a[j] b[k] - a[k] b[j] in that order (the same sums as one component at a time)."""
+    if out[0].size > _BATCH_MAX:  # large rows: one component at a time (fewer, cheaper copies)
+        t = np.empty(out.shape[1:]) if tmp is None else tmp
+        for i, j, k in _CYCLIC:
+            if nz_a[j] and nz_b[k]:
+                out[i] += np.multiply(a[j], b[k], out=t)
+            if nz_a[k] and nz_b[j]:
+                out[i] -= np.multiply(a[k], b[j], out=t)
+        return
     rows, ra, rb, n_plus = _cross_terms(nz_a, nz_b)
     if not rows:
         return
     prod = np.multiply(a.take(ra, axis=0), b.take(rb, axis=0))
     for sel, op in ((slice(0, n_plus), np.add), (slice(n_plus, len(rows)), np.subtract)):
         ix = rows[sel]
-        if not ix:
-            continue
         if ix == [0, 1, 2]:
             op(out, prod[sel], out=out)
         else:
-            out[ix] = op(out[ix], prod[sel])
+            for r, i in zip(range(sel.start, sel.stop), ix, strict=True):
+                op(out[i], prod[r], out=out[i])
 
 
 def _dot(
     a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray | None = None,
     nz_b: tuple[bool, bool, bool] = ALL,
 ) -> np.ndarray:
-    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`. The
-    products in one call, then summed in component order (the same sums). tmp: unused."""
+    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`; tmp:
+    scratch of out's shape (or None). Small batches: the products in one call, then summed in
+    component order (the same sums)."""
     ks = [k for k in range(3) if nz_b[k]]
     if not ks:
         out[...] = 0.0
+        return out
+    if out.size > _BATCH_MAX:  # large rows: one component at a time
+        t = np.empty(out.shape) if tmp is None else tmp
+        np.multiply(a[ks[0]], b[ks[0]], out=out)
+        for k in ks[1:]:
+            out += np.multiply(a[k], b[k], out=t)
         return out
     prod = np.multiply(a, b) if len(ks) == 3 else np.multiply(a.take(ks, axis=0), b.take(ks, axis=0))
     if len(ks) == 1:
