@@ -474,7 +474,9 @@ def analyze(
             np.ascontiguousarray(xdd[:, lo:hi])
 
     q, qd, qdd = cols(0, n_q)
-    offset_motion = {joint: cols(n_q + 3 * i, n_q + 3 * i + 3) for i, joint in enumerate(moving)}
+    # the moving joint origins stay views of the filter's output (the RNEA copies them once)
+    offset_motion = {joint: (xs[:, lo : lo + 3], xd[:, lo : lo + 3], xdd[:, lo : lo + 3])
+                     for joint, lo in zip(moving, range(n_q, n_q + 3 * len(moving), 3), strict=True)}
     feet = _foot_attachment(poses, loads, n)
 
     time_s = trial.time_s

@@ -140,7 +140,7 @@ def _vec(value: Any, field: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ParameterError(field, f"must be numbers of shape {shape}") from exc
     if a.shape != shape:
         raise ParameterError(field, f"must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not all(math.isfinite(x) for x in a.ravel().tolist()):  # a few numbers: no numpy call
         raise ParameterError(field, "must be finite")
     return a
 
@@ -264,8 +264,8 @@ def segment_parameters(
                 if "radii_fraction" in ov else row.radii
             if any(r < 0 for r in radii):
                 raise ParameterError(f + ".radii_fraction", "radii of gyration must be >= 0")
-            inertia = np.zeros((3, 3))
-            inertia.flat[::4] = [mass * ((r * length) * (r * length)) for r in radii]  # m (r L)², diagonal
+            ix, iy, iz = (mass * ((r * length) * (r * length)) for r in radii)  # m (r L)², diagonal
+            inertia = np.array([[ix, 0.0, 0.0], [0.0, iy, 0.0], [0.0, 0.0, iz]])
         out[seg] = SegmentInertia(mass, np.array(com, dtype=float), inertia, length)
 
     # mass_scale is a what-if (the paper's x0/x1/x2 study) and may exceed the body mass; the
