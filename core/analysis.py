@@ -755,14 +755,14 @@ def _cycles(
     groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
     first_t, last_t = float(t[0]), float(t[-1])
     inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= first_t and c.end_s <= last_t]
-    if not inside_t:  # no cycle at all: 101 NaN points per curve (rows of one NaN block, each its own memory)
+    if not inside_t:  # no cycle: 101 NaN points per curve (rows of one NaN block, each its own memory)
         empty: dict[str, Any] = {"n_cycles": 0, "n_valid_cycles": 0, "foot_off_pct": None}
-        mean, sd = dict(empty), dict(empty)
+        nan_mean, nan_sd = dict(empty), dict(empty)
         rows = iter(np.full((2 * sum(len(g) for g in groups.values()), 101), np.nan))
         for key, group in groups.items():
-            mean[key] = {j: next(rows) for j in group}
-            sd[key] = {j: next(rows) for j in group}
-        return [], mean, sd
+            nan_mean[key] = {j: next(rows) for j in group}
+            nan_sd[key] = {j: next(rows) for j in group}
+        return [], nan_mean, nan_sd
     # every curve side by side in one (n, k) matrix: one resampling and one mean/SD per cycle set
     layout: list[tuple[str, str, int, int, tuple[int, ...]]] = []  # key, joint, columns, shape
     blocks = []
