@@ -119,6 +119,9 @@ class AnalysisOptions:
         }
 
 
+_DEFAULT_OPTIONS = AnalysisOptions()  # frozen: one instance serves every call without options
+
+
 @dataclass(frozen=True)
 class KinematicState:
     """What a what-if variant needs, independent of the C3D: smoothed chain coordinates, the
@@ -439,7 +442,7 @@ def analyze(
     static: an optional static standing trial of the same subject (foot offsets).
     Raises CoreError subclasses for bad input (no plates, missing markers, absurd parameters).
     """
-    options = options or AnalysisOptions()
+    options = options or _DEFAULT_OPTIONS
     subj = merge_subject(trial.subject, subject)
     mass = _check_mass(subj)
     if not trial.plates:
