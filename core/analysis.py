@@ -19,6 +19,7 @@ depend on the rigid chain's constant segment lengths.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -116,6 +117,9 @@ class AnalysisOptions:
             "convention": self.convention,
             "derivatives": self.derivatives,
         }
+
+
+_DEFAULT_OPTIONS = AnalysisOptions()  # frozen: one instance serves every call without options
 
 
 @dataclass(frozen=True)
@@ -303,12 +307,12 @@ def _segment_lengths(
     medians = nanmedian_columns(np.concatenate(list(local.values()), axis=1))  # one sort for every series
     offsets = {k: medians[3 * i : 3 * i + 3].copy() for i, k in enumerate(local)}
     lengths: dict[str, float] = {}
-    for side in SIDES:
-        lengths[f"{side}_thigh"] = float(np.linalg.norm(offsets[f"{side}_knee"]))
-        lengths[f"{side}_shank"] = float(np.linalg.norm(offsets[f"{side}_ankle"]))
-        lengths[f"{side}_foot"] = float(np.linalg.norm(offsets[f"{side}_toe"]))
-    if not all(np.isfinite(v) and v > 0 for v in lengths.values()):
-        bad = [k for k, v in lengths.items() if not (np.isfinite(v) and v > 0)]
+    for side in SIDES:  # |offset|: np.linalg.norm's value, sqrt(x·x)
+        for seg, joint in (("thigh", "knee"), ("shank", "ankle"), ("foot", "toe")):
+            x = offsets[f"{side}_{joint}"]
+            lengths[f"{side}_{seg}"] = math.sqrt(x.dot(x))
+    if not all(math.isfinite(v) and v > 0 for v in lengths.values()):
+        bad = [k for k, v in lengths.items() if not (math.isfinite(v) and v > 0)]
         raise ParameterError("segments", f"segment length could not be measured for {', '.join(bad)}")
     return offsets, lengths
 
@@ -339,9 +343,16 @@ def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np
     """(n,) int: 1 in stance, 0 in swing, -1 where the events do not tell."""
     ev = sorted((e for e in events if e.side == side), key=lambda e: e.time_s)
     state = np.full(time_s.shape, -1, dtype=np.int8)
-    for a, b in zip(ev, ev[1:], strict=False):
-        sel = (time_s >= a.time_s) & (time_s < b.time_s)
-        state[sel] = 1 if a.kind == "foot_strike" else 0
+    if len(ev) > 1 and time_s.ndim == 1 and all(math.isfinite(e.time_s) for e in ev) \
+            and bool((time_s[1:] > time_s[:-1]).all()):
+        # finite events, increasing times: the frames of [a, b) are searchsorted(a) .. searchsorted(b)
+        at = np.searchsorted(time_s, [e.time_s for e in ev]).tolist()
+        for i, a in enumerate(ev[:-1]):
+            state[at[i] : at[i + 1]] = 1 if a.kind == "foot_strike" else 0
+    else:
+        for a, b in zip(ev, ev[1:], strict=False):
+            sel = (time_s >= a.time_s) & (time_s < b.time_s)
+            state[sel] = 1 if a.kind == "foot_strike" else 0
     if ev:
         last = ev[-1]
         sel = time_s >= last.time_s
@@ -355,6 +366,15 @@ def _stance_mask(events: tuple[Event, ...], side: str, time_s: np.ndarray) -> np
     return state
 
 
+def _nan_to_num(x: np.ndarray, *, copy: bool = True) -> np.ndarray:
+    """np.nan_to_num(x, copy=copy): x itself (or its copy) when every value is finite, which skips
+    numpy's masks."""
+    a = np.asarray(x, dtype=float)
+    if np.isfinite(a).all():
+        return a.copy() if copy else a
+    return np.nan_to_num(a, copy=copy)
+
+
 def _foot_attachment(
     poses: SegmentPoses, loads: Mapping[Any, Any], n: int
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -366,14 +386,14 @@ def _foot_attachment(
         if load is None:
             out[side] = (np.zeros((n, 3)), np.zeros((n, 3)))
             continue
-        force = np.nan_to_num(load.force)
+        force = _nan_to_num(load.force)
         cop = load.cop
         arm = np.where(np.isfinite(cop), cop - pose.origin, 0.0)
-        moment = cross(arm, force) + np.nan_to_num(load.free_moment)
+        moment = cross(arm, force) + _nan_to_num(load.free_moment)
         rt = np.swapaxes(pose.rotation, 1, 2)
         f_local = np.einsum("nij,nj->ni", rt, force)
         m_local = np.einsum("nij,nj->ni", rt, moment)
-        out[side] = (np.nan_to_num(f_local), np.nan_to_num(m_local))
+        out[side] = (_nan_to_num(f_local, copy=False), _nan_to_num(m_local, copy=False))
     return out
 
 
@@ -422,7 +442,7 @@ def analyze(
     static: an optional static standing trial of the same subject (foot offsets).
     Raises CoreError subclasses for bad input (no plates, missing markers, absurd parameters).
     """
-    options = options or AnalysisOptions()
+    options = options or _DEFAULT_OPTIONS
     subj = merge_subject(trial.subject, subject)
     mass = _check_mass(subj)
     if not trial.plates:
@@ -457,7 +477,9 @@ def analyze(
             np.ascontiguousarray(xdd[:, lo:hi])
 
     q, qd, qdd = cols(0, n_q)
-    offset_motion = {joint: cols(n_q + 3 * i, n_q + 3 * i + 3) for i, joint in enumerate(moving)}
+    # the moving joint origins stay views of the filter's output (the RNEA copies them once)
+    offset_motion = {joint: (xs[:, lo : lo + 3], xd[:, lo : lo + 3], xdd[:, lo : lo + 3])
+                     for joint, lo in zip(moving, range(n_q, n_q + 3 * len(moving), 3), strict=True)}
     feet = _foot_attachment(poses, loads, n)
 
     time_s = trial.time_s
@@ -580,15 +602,14 @@ def _dynamics(
     angles_chain = joint_angles_from_q(model, state.q)
     clinical = clinical_angles(angles_chain)
     omega_lab = matvec(data.rot, data.omega)
-    sides: dict[str, SideResult] = {}
-    for side in SIDES:
-        sides[side] = _side_outputs(model, data, tau, state, side, clinical, options, omega_lab)
+    sides = _side_outputs(model, data, tau, state, clinical, options, omega_lab)
 
     residual_force, residual_moment = root_residual(model, data)
+    options_d = options.as_dict()
     provenance = {
         "gaitid_version": _version(),
-        "options": options.as_dict(),
-        "filter": options.filter.as_dict(),
+        "options": options_d,
+        "filter": dict(options_d["filter"]),  # options.filter.as_dict() (flat: a copy will do)
         "table": table,
         "frames_source": state.meta.get("frames_source"),
         "marker_set": state.meta.get("marker_set"),
@@ -626,10 +647,17 @@ def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _masked(valid: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """x (j, n, ...) with NaN on the frames where valid (n,) is False; a new C-ordered array."""
+    """x (j, n, ...) with NaN on the frames where valid ((n,), or (j, n): per row) is False; a
+    new C-ordered array."""
     out = np.full(x.shape, np.nan)
-    np.copyto(out, x, where=valid.reshape((1, -1) + (1,) * (x.ndim - 2)))
+    mask = valid.reshape(1, -1) if valid.ndim == 1 else valid
+    np.copyto(out, x, where=mask.reshape(mask.shape + (1,) * (x.ndim - 2)))
     return out
+
+
+# clinical-plane signs per leg joint, in the order (left hip, knee, ankle, right hip, knee, ankle)
+_PLANE_SIGNS = np.array([[SAGITTAL_SIGN[joint], FRONTAL_SIGN[side], TRANSVERSE_SIGN[side]]
+                         for side in SIDES for joint in JOINTS]).T[:, :, None]  # (3 planes, 6 joints, 1)
 
 
 def _side_outputs(
@@ -637,63 +665,85 @@ def _side_outputs(
     data: Any,
     tau: np.ndarray,
     state: KinematicState,
-    side: str,
     clinical: Mapping[str, np.ndarray],
     options: AnalysisOptions,
     omega_lab: np.ndarray,
-) -> SideResult:
-    """One leg's outputs, its three joints at once. omega_lab: (3, n_bodies, n) rad/s, every
+) -> dict[str, SideResult]:
+    """Both legs' outputs, their six joints at once. omega_lab: (3, n_bodies, n) rad/s, every
     body's angular velocity in the lab (``spatial.matvec(data.rot, data.omega)``)."""
     mass = state.mass_kg
-    valid = state.base_valid[side] & np.all(np.isfinite(state.q), axis=1)
-    names = [f"{side}_{joint}" for joint in JOINTS]
+    finite_q = np.all(np.isfinite(state.q), axis=1)
+    valid = {side: state.base_valid[side] & finite_q for side in SIDES}
+    names = [f"{side}_{joint}" for side in SIDES for joint in JOINTS]
     ks = [model.joints.index(name) for name in names]
     prox = [model.body_index[model.proximal[name]] for name in names]
-    n = valid.shape[0]
-    # internal moments in the distal frame -> clinical planes, (3 joints, n, 3)
-    m_local = data.n_local[:, ks]  # (3 components, 3 joints, n)
-    planes = np.empty((len(JOINTS), n, 3))
-    for j, joint in enumerate(JOINTS):
-        np.multiply(SAGITTAL_SIGN[joint], m_local[1, j], out=planes[j, :, 0])
-        np.multiply(FRONTAL_SIGN[side], m_local[0, j], out=planes[j, :, 1])
-        np.multiply(TRANSVERSE_SIGN[side], m_local[2, j], out=planes[j, :, 2])
+    n = finite_q.shape[0]
+    nj = len(names)
+    # (6 joints, n) validity: each joint takes its side's
+    joint_valid = np.repeat(np.stack([valid[side] for side in SIDES]), len(JOINTS), axis=0)
+    # internal moments in the distal frame -> clinical planes, (6 joints, n, 3)
+    m_local = data.n_local[:, ks]  # (3 components, 6 joints, n)
+    planes = np.empty((nj, n, 3))
+    for plane, component in enumerate((1, 0, 2)):  # sagittal = My, frontal = Mx, transverse = Mz
+        np.multiply(_PLANE_SIGNS[plane], m_local[component], out=planes[:, :, plane])
     if options.convention == "external":
         planes = -planes
     if options.moment_frame != "distal":
         # resolved components (x, y, z) of the requested frame, not clinical planes
         planes = np.stack([joint_moments(model, data, name, frame=options.moment_frame,
                                          convention=options.convention) for name in names])
-    moments_all = _masked(valid, planes)
+    moments_all = _masked(joint_valid, planes)
     moments_kg_all = moments_all / mass
     first = model.joint_index[names[0]].start
-    taus_all = _masked(valid, tau[:, first : first + 9].reshape(n, 3, 3).transpose(1, 0, 2))
-    forces_all = _masked(valid, data.f_lab[:, ks].transpose(1, 2, 0))
-    w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 3 joints, n): ω_distal - ω_proximal, lab
-    powers_all = _masked(valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
-    angles = {joint: np.asarray(clinical[name]) for joint, name in zip(JOINTS, names, strict=True)}
-    moments = {joint: moments_all[j] for j, joint in enumerate(JOINTS)}
-    moments_kg = {joint: moments_kg_all[j] for j, joint in enumerate(JOINTS)}
-    taus = {joint: taus_all[j] for j, joint in enumerate(JOINTS)}
-    forces = {joint: forces_all[j] for j, joint in enumerate(JOINTS)}
-    powers = {joint: powers_all[j] for j, joint in enumerate(JOINTS)}
+    taus_all = _masked(joint_valid, tau[:, first : first + 3 * nj].reshape(n, nj, 3).transpose(1, 0, 2))
+    forces_all = _masked(joint_valid, data.f_lab[:, ks].transpose(1, 2, 0))
+    w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 6 joints, n): ω_distal - ω_proximal, lab
+    powers_all = _masked(joint_valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
+    out: dict[str, SideResult] = {}
+    for i, side in enumerate(SIDES):
+        js = list(enumerate(JOINTS, start=i * len(JOINTS)))
+        angles = {joint: np.asarray(clinical[f"{side}_{joint}"]) for _, joint in js}
+        moments_kg = {joint: moments_kg_all[j] for j, joint in js}
+        powers = {joint: powers_all[j] for j, joint in js}
+        strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
+        offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
+        cycles, mean, sd = _cycles(state, side, angles, moments_kg, powers, valid[side])
+        out[side] = SideResult(
+            angles_deg=angles,
+            moments_nm={joint: moments_all[j] for j, joint in js},
+            moments_nm_per_kg=moments_kg,
+            tau_nm={joint: taus_all[j] for j, joint in js},
+            joint_forces_n={joint: forces_all[j] for j, joint in js},
+            powers_w_per_kg=powers,
+            moment_valid=valid[side],
+            foot_strike_s=sorted(strikes),
+            foot_off_s=sorted(offs),
+            cycles=cycles,
+            cycle_mean=mean,
+            cycle_sd=sd,
+        )
+    return out
 
-    strikes = [e.time_s for e in state.events if e.side == side and e.kind == "foot_strike"]
-    offs = [e.time_s for e in state.events if e.side == side and e.kind == "foot_off"]
-    cycles, mean, sd = _cycles(state, side, angles, moments_kg, powers, valid)
-    return SideResult(
-        angles_deg=angles,
-        moments_nm=moments,
-        moments_nm_per_kg=moments_kg,
-        tau_nm=taus,
-        joint_forces_n=forces,
-        powers_w_per_kg=powers,
-        moment_valid=valid,
-        foot_strike_s=sorted(strikes),
-        foot_off_s=sorted(offs),
-        cycles=cycles,
-        cycle_mean=mean,
-        cycle_sd=sd,
-    )
+
+def _mean(x: list[float]) -> float:
+    """float(np.mean(x)) for a short list (np.mean sums fewer than 8 values one after another)."""
+    if len(x) >= 8:
+        return float(np.mean(x))
+    total = 0.0
+    for v in x:
+        total += v
+    return total / len(x)
+
+
+def _sd(x: list[float]) -> float:
+    """float(np.std(x, ddof=1)) for a list of at least two values (the same operations)."""
+    if len(x) >= 8:
+        return float(np.std(x, ddof=1))
+    mean = _mean(x)
+    total = 0.0
+    for v in x:
+        total += (v - mean) * (v - mean)
+    return math.sqrt(total / (len(x) - 1))
 
 
 def _cycles(
@@ -706,6 +756,16 @@ def _cycles(
 ) -> tuple[list[dict[str, Any]], dict[str, Any], dict[str, Any]]:
     t = state.time_s
     groups = {"angles_deg": angles, "moments_nm_per_kg": moments_kg, "powers_w_per_kg": powers}
+    first_t, last_t = float(t[0]), float(t[-1])
+    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= first_t and c.end_s <= last_t]
+    if not inside_t:  # no cycle: 101 NaN points per curve (rows of one NaN block, each its own memory)
+        empty: dict[str, Any] = {"n_cycles": 0, "n_valid_cycles": 0, "foot_off_pct": None}
+        nan_mean, nan_sd = dict(empty), dict(empty)
+        rows = iter(np.full((2 * sum(len(g) for g in groups.values()), 101), np.nan))
+        for key, group in groups.items():
+            nan_mean[key] = {j: next(rows) for j in group}
+            nan_sd[key] = {j: next(rows) for j in group}
+        return [], nan_mean, nan_sd
     # every curve side by side in one (n, k) matrix: one resampling and one mean/SD per cycle set
     layout: list[tuple[str, str, int, int, tuple[int, ...]]] = []  # key, joint, columns, shape
     blocks = []
@@ -719,50 +779,56 @@ def _cycles(
             col += flat.shape[1]
     curves = np.concatenate(blocks, axis=1)
 
+    # how each curve is cut from a (points, k) matrix: a column or a column range is already a view
+    # of the curve's shape; other shapes are reshaped
+    cuts = [(key, j, lo if shape == () else slice(lo, hi), None if len(shape) <= 1 else shape)
+            for key, j, lo, hi, shape in layout]
+
     def split(mat: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
         out: dict[str, dict[str, np.ndarray]] = {key: {} for key in groups}
-        for key, j, lo, hi, shape in layout:
-            out[key][j] = mat[:, lo:hi].reshape((mat.shape[0], *shape))
+        for key, j, ix, shape in cuts:
+            out[key][j] = mat[:, ix] if shape is None else mat[:, ix].reshape((mat.shape[0], *shape))
         return out
 
     out: list[dict[str, Any]] = []
-    inside_t = [c for c in cyc.split_cycles(state.events, side) if c.start_s >= t[0] and c.end_s <= t[-1]]
-    resampled = list(cyc.resample_cycles(t, curves, np.array([c.start_s for c in inside_t]),
-                                         np.array([c.end_s for c in inside_t]))) if inside_t else []
-    for c, mat in zip(inside_t, resampled, strict=True):
-        t0, t1, off = c.start_s, c.end_s, c.foot_off_pct
-        # the closing strike belongs to the next cycle: validity is judged on [t0, t1)
-        inside = (t >= t0) & (t < t1)
+    starts = np.array([c.start_s for c in inside_t])
+    ends = np.array([c.end_s for c in inside_t])
+    resampled = cyc.resample_cycles(t, curves, starts, ends)
+    # the closing strike belongs to the next cycle: validity is judged on the frames of [t0, t1)
+    # (t increases), i.e. [searchsorted(t0), searchsorted(t1)), by counting invalid ones
+    bad = np.concatenate(([0], np.cumsum(~valid)))
+    lo_hi = bad[np.searchsorted(t, np.concatenate((starts, ends)))].tolist()
+    ok = [a == b for a, b in zip(lo_hi[: len(inside_t)], lo_hi[len(inside_t):], strict=True)]
+    for i, c in enumerate(inside_t):
+        off = c.foot_off_pct
         entry: dict[str, Any] = {
-            "start_s": float(t0),
-            "end_s": float(t1),
+            "start_s": float(c.start_s),
+            "end_s": float(c.end_s),
             "foot_off_pct": None if off is None else float(off),
-            "valid": bool(np.all(valid[inside])),
+            "valid": ok[i],
         }
-        entry.update(split(mat))
+        entry.update(split(resampled[i]))
         out.append(entry)
     n_valid = sum(1 for c in out if c["valid"])
     mean: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
     sd: dict[str, Any] = {"n_cycles": len(out), "n_valid_cycles": n_valid}
     offs = [c["foot_off_pct"] for c in out if c["foot_off_pct"] is not None]
-    mean["foot_off_pct"] = float(np.mean(offs)) if offs else None
-    sd["foot_off_pct"] = float(np.std(offs, ddof=1)) if len(offs) > 1 else None
+    mean["foot_off_pct"] = _mean(offs) if offs else None
+    sd["foot_off_pct"] = _sd(offs) if len(offs) > 1 else None
     # angles average every cycle, kinetics only the cycles whose every frame had a valid moment;
     # each set's mean and SD over its own columns only (angles first in ``curves``)
     n_ang = sum(hi - lo for key, _, lo, hi, _ in layout if key == "angles_deg")
-    if out:
-        parts = []
-        for use_all, lo, hi in ((True, 0, n_ang), (False, n_ang, curves.shape[1])):
-            use = [m[:, lo:hi] for m, c in zip(resampled, out, strict=True) if use_all or c["valid"]]
-            nan = np.full((101, hi - lo), np.nan)  # no cycle: NaN curves, shaped as the cycles' curves
-            parts.append(cyc.mean_sd(np.stack(use)) if use else (nan, nan))
-        m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
-        for key in groups:
-            mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
-    else:  # no cycle at all: 101 NaN points per curve
-        for key, group in groups.items():
-            mean[key] = {j: np.full(101, np.nan) for j in group}
-            sd[key] = {j: np.full(101, np.nan) for j in group}
+    parts = []
+    kept = [i for i, c in enumerate(out) if c["valid"]]
+    for use, lo, hi in ((resampled[:, :, :n_ang], 0, n_ang),
+                        (resampled[kept, :, n_ang:] if kept else None, n_ang, curves.shape[1])):
+        if use is None:  # no valid cycle: NaN curves, shaped as the cycles' curves
+            parts.append((np.full((101, hi - lo), np.nan), np.full((101, hi - lo), np.nan)))
+        else:
+            parts.append(cyc.mean_sd(use))
+    m_sd = tuple(split(np.concatenate([a[i] for a in parts], axis=1)) for i in (0, 1))
+    for key in groups:
+        mean[key], sd[key] = m_sd[0][key], m_sd[1][key]
     return out, mean, sd
 
 

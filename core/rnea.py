@@ -38,6 +38,7 @@ moment. The external moment is its negative. See docs/dynamics.md.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -96,30 +97,77 @@ def external_load_local(
 ALL = (True, True, True)
 
 
+@lru_cache(maxsize=64)
+def _cross_terms(
+    nz_a: tuple[bool, bool, bool], nz_b: tuple[bool, bool, bool]
+) -> tuple[list[int], list[int], list[int], int]:
+    """The products of a × b that may be non-zero: (rows of out, of a, of b, how many are added),
+    the added ones (out[i] += a[j] b[k]) before the subtracted ones (out[i] -= a[k] b[j])."""
+    plus = [(i, j, k) for i, j, k in _CYCLIC if nz_a[j] and nz_b[k]]
+    minus = [(i, k, j) for i, j, k in _CYCLIC if nz_a[k] and nz_b[j]]
+    rows = plus + minus
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows], len(plus)
+
+
+_CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+_BATCH_MAX = 1024
+"""Largest row (elements of one component) for which :func:`_add_cross` and :func:`_dot` take
+all products in one call (measured: beyond it the gathered copies cost more than the calls saved)."""
+
+
 def _add_cross(
-    out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray,
+    out: np.ndarray, a: np.ndarray, b: np.ndarray, tmp: np.ndarray | None = None,
     nz_a: tuple[bool, bool, bool] = ALL, nz_b: tuple[bool, bool, bool] = ALL,
 ) -> None:
-    """out += a × b, component-major (3, *batch), broadcasting; tmp: scratch of out[0]'s shape.
-    nz_a, nz_b: the components that may be non-zero (products with a zero one are skipped)."""
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        if nz_a[j] and nz_b[k]:
-            out[i] += np.multiply(a[j], b[k], out=tmp)
-        if nz_a[k] and nz_b[j]:
-            out[i] -= np.multiply(a[k], b[j], out=tmp)
+    """out += a × b, component-major (3, *batch), broadcasting; tmp: scratch of out[0]'s shape
+    (or None). nz_a, nz_b: the components that may be non-zero (products with a zero one are
+    skipped). Small batches: every product in one numpy call; each component still gets
+    out[i] + a[j] b[k] - a[k] b[j] in that order (the same sums as one component at a time)."""
+    if out[0].size > _BATCH_MAX:  # large rows: one component at a time (fewer, cheaper copies)
+        t = np.empty(out.shape[1:]) if tmp is None else tmp
+        for i, j, k in _CYCLIC:
+            if nz_a[j] and nz_b[k]:
+                out[i] += np.multiply(a[j], b[k], out=t)
+            if nz_a[k] and nz_b[j]:
+                out[i] -= np.multiply(a[k], b[j], out=t)
+        return
+    rows, ra, rb, n_plus = _cross_terms(nz_a, nz_b)
+    if not rows:
+        return
+    prod = np.multiply(a.take(ra, axis=0), b.take(rb, axis=0))
+    for sel, op in ((slice(0, n_plus), np.add), (slice(n_plus, len(rows)), np.subtract)):
+        ix = rows[sel]
+        if ix == [0, 1, 2]:
+            op(out, prod[sel], out=out)
+        else:
+            for r, i in zip(range(sel.start, sel.stop), ix, strict=True):
+                op(out[i], prod[r], out=out[i])
 
 
 def _dot(
-    a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray, nz_b: tuple[bool, bool, bool] = ALL
+    a: np.ndarray, b: np.ndarray, out: np.ndarray, tmp: np.ndarray | None = None,
+    nz_b: tuple[bool, bool, bool] = ALL,
 ) -> np.ndarray:
-    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`."""
+    """out = a · b, component-major (3, *batch) -> (*batch); nz_b as in :func:`_add_cross`; tmp:
+    scratch of out's shape (or None). Small batches: the products in one call, then summed in
+    component order (the same sums)."""
     ks = [k for k in range(3) if nz_b[k]]
     if not ks:
         out[...] = 0.0
         return out
-    np.multiply(a[ks[0]], b[ks[0]], out=out)
-    for k in ks[1:]:
-        out += np.multiply(a[k], b[k], out=tmp)
+    if out.size > _BATCH_MAX:  # large rows: one component at a time
+        t = np.empty(out.shape) if tmp is None else tmp
+        np.multiply(a[ks[0]], b[ks[0]], out=out)
+        for k in ks[1:]:
+            out += np.multiply(a[k], b[k], out=t)
+        return out
+    prod = np.multiply(a, b) if len(ks) == 3 else np.multiply(a.take(ks, axis=0), b.take(ks, axis=0))
+    if len(ks) == 1:
+        np.copyto(out, prod[0])
+        return out
+    np.add(prod[0], prod[1], out=out)
+    if len(ks) == 3:
+        out += prod[2]
     return out
 
 
@@ -244,18 +292,22 @@ def _collect_offset_motion(offset_motion: Mapping[str, Arrays3] | None, n: int) 
     if not offset_motion:
         return None
     first = {"hip": 0, "knee": 3, "ankle": 6}
-    out: dict[int, list[np.ndarray]] = {}
+    buf = np.empty((3, 3, 3, 2, n))  # [hip, knee, ankle][p, ṗ, p̈] (3, 2, n), one block for one NaN check
+    given: dict[int, set[int]] = {}  # joint (0 hip, 1 knee, 2 ankle) -> the sides filled in
     for joint, arrays in offset_motion.items():
         side, _, name = joint.partition("_")
         if side not in SIDES or name not in first:
             raise ParameterError("offset_motion", f"unknown leg joint {joint!r}")
-        k = first[name]
-        slot = out.setdefault(k, [np.full((3, 2, n), np.nan) for _ in range(3)])
+        j, s = first[name] // 3, SIDES.index(side)
         for i, a in enumerate(arrays):
-            slot[i][:, SIDES.index(side)] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
-    if any(np.isnan(a).all(axis=(0, 2)).any() for v in out.values() for a in v):
+            buf[j, i, :, s] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
+        given.setdefault(j, set()).add(s)
+    used = sorted(given)
+    if any(len(given[j]) < len(SIDES) for j in used) or np.isnan(
+        buf[used] if len(used) < 3 else buf
+    ).all(axis=(2, 4)).any():
         raise ParameterError("offset_motion", "give both sides of a joint, or neither")
-    return {k: (v[0], v[1], v[2]) for k, v in out.items()}
+    return {3 * j: (buf[j, 0], buf[j, 1], buf[j, 2]) for j in used}
 
 
 def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict[int, Load]:
