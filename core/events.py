@@ -97,8 +97,8 @@ def _extrema(y: np.ndarray, rate: float, *, maxima: bool) -> list[int]:
     out: list[int] = []
     finite = np.isfinite(y)
     for a, b in [(0, y.size)] if finite.all() else _segments(finite):
-        if b - a < 5:
-            continue
+        if b - a < 5 or np.ptp(y[a:b]) < MIN_PROMINENCE_M:
+            continue  # no peak is more prominent than the segment's range
         seg = y[a:b] if maxima else -y[a:b]
         peaks, _ = find_peaks(seg, distance=max(1, int(MIN_STEP_S * rate)), prominence=MIN_PROMINENCE_M)
         out.extend(int(p) + a for p in peaks)
