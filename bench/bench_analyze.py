@@ -56,7 +56,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"medians of {args.repeat} interleaved runs, cold (clear_caches() before every analysis)")
+    print(f"medians of {args.repeat} interleaved runs, cold (clear_caches() before every analysis); "
+          "bare read and read + analyze back to back in alternating order")
     print("| file | bare ezc3d read ms | read_c3d ms | analyze ms | read + analyze ms | ratio | "
           "plates + events ms | analyze / bare | variant (4 kg shank) ms |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -73,13 +74,19 @@ def main() -> int:
             continue
         params = preset("added_4kg_left_shank")
         cols: dict[str, list[float]] = {k: [] for k in ("bare", "read", "an", "full", "pe", "var")}
-        for _ in range(args.repeat):
-            cols["bare"].append(_timed(lambda p=path: ezc3d.c3d(str(p))))
+        pair: dict[str, Callable[[], object]] = {
+            "bare": lambda p=path: ezc3d.c3d(str(p)),
+            "full": lambda p=path, s=subject: analyze(read_c3d(p), subject=s),
+        }
+        for i in range(args.repeat):
+            # the ratio's two terms back to back, in alternating order (what ran just before a read
+            # changes its time by up to ~15 % on this machine: caches, allocator)
+            for key in ("bare", "full") if i % 2 == 0 else ("full", "bare"):
+                clear_caches()
+                cols[key].append(_timed(pair[key]))
             cols["read"].append(_timed(lambda p=path: read_c3d(p)))
             clear_caches()
             cols["an"].append(_timed(lambda t=trial, s=subject: analyze(t, subject=s)))
-            clear_caches()
-            cols["full"].append(_timed(lambda p=path, s=subject: analyze(read_c3d(p), subject=s)))
             cols["pe"].append(_timed(lambda t=trial: detect_events(t, assign_plates(t))))
             cols["var"].append(_timed(lambda r=result, pr=params: run_variant(r, pr)))
         m = {k: statistics.median(v) * 1e3 for k, v in cols.items()}

@@ -1,7 +1,8 @@
 """Benchmark: bare ezc3d read vs gaitid's read_c3d (+ plate assignment + events), per shared file.
 
 Usage: .venv/bin/python bench/bench_read.py [--repeat N] [--filter spline|butterworth|none]
-Prints one row per file (median of N runs each, same process, interleaved) and the ratio.
+Prints one row per file (median of N runs each, same process, interleaved: the bare read and
+ours back to back, in alternating order) and the ratio.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ from core.io.c3d import read_c3d  # noqa: E402
 DATA = ROOT.parent / "shared" / "data" / "c3d"
 
 
+def _bare(path: Path, spec: FilterSpec) -> None:
+    ezc3d.c3d(str(path))
+
+
 def _full(path: Path, spec: FilterSpec) -> None:
     trial = read_c3d(path, plate_filter=spec)
     assignment = assign_plates(trial) if trial.plates else None
@@ -44,14 +49,12 @@ def main() -> None:
     for path in files:
         _full(path, spec)  # warm-up (imports, caches)
         bare, full = [], []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            ezc3d.c3d(str(path))
-            t1 = time.perf_counter()
-            _full(path, spec)
-            t2 = time.perf_counter()
-            bare.append(t1 - t0)
-            full.append(t2 - t1)
+        for i in range(args.repeat):
+            # back to back, in alternating order (what ran just before changes a read's time)
+            for out, run in ((bare, _bare), (full, _full)) if i % 2 == 0 else ((full, _full), (bare, _bare)):
+                t0 = time.perf_counter()
+                run(path, spec)
+                out.append(time.perf_counter() - t0)
         b, f = statistics.median(bare) * 1e3, statistics.median(full) * 1e3
         tot_bare += b
         tot_full += f
