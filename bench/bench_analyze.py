@@ -13,7 +13,9 @@ read in core.analysis; ratios are to the bare read of the same repeat's medians.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
+import pkgutil
 import statistics
 import sys
 import time
@@ -51,12 +53,29 @@ def _timed(fn: Callable[[], object]) -> float:
     return time.perf_counter() - t0
 
 
+def _clear_every_cache() -> None:
+    """clear_caches() plus every functools cache in core (label look-ups, filter taps, grids): the
+    first trial a fresh worker process sees."""
+    import core
+
+    clear_caches()
+    for info in pkgutil.walk_packages(core.__path__, "core."):
+        module = importlib.import_module(info.name)
+        for obj in vars(module).values():
+            if callable(getattr(obj, "cache_clear", None)) and getattr(obj, "__module__", "") == info.name:
+                obj.cache_clear()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--every-cache", action="store_true",
+                    help="clear every functools cache in core before each analysis, not only the spline's")
     args = ap.parse_args()
+    cold_start = _clear_every_cache if args.every_cache else clear_caches
     print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"medians of {args.repeat} interleaved runs, cold (clear_caches() before every analysis); "
+    cold = "every cache in core cleared" if args.every_cache else "clear_caches()"
+    print(f"medians of {args.repeat} interleaved runs, cold ({cold} before every analysis); "
           "bare read and read + analyze back to back in alternating order")
     print("| file | bare ezc3d read ms | read_c3d ms | analyze ms | read + analyze ms | ratio | "
           "plates + events ms | analyze / bare | variant (4 kg shank) ms |")
@@ -82,10 +101,10 @@ def main() -> int:
             # the ratio's two terms back to back, in alternating order (what ran just before a read
             # changes its time by up to ~15 % on this machine: caches, allocator)
             for key in ("bare", "full") if i % 2 == 0 else ("full", "bare"):
-                clear_caches()
+                cold_start()
                 cols[key].append(_timed(pair[key]))
             cols["read"].append(_timed(lambda p=path: read_c3d(p)))
-            clear_caches()
+            cold_start()
             cols["an"].append(_timed(lambda t=trial, s=subject: analyze(t, subject=s)))
             cols["pe"].append(_timed(lambda t=trial: detect_events(t, assign_plates(t))))
             cols["var"].append(_timed(lambda r=result, pr=params: run_variant(r, pr)))
