@@ -69,6 +69,9 @@ _M = 3  # half-order: quintic spline (degree 2m-1), penalty on the m-th derivati
 _E2 = np.array([[6, 13, 1], [13, 54, 13], [1, 13, 6]], dtype=np.float64) / 120
 _REFINE_LAM = 1e4  # lam = p/T^5 above which the solve is refined (cutoff below ~3.4 % of the rate)
 _MIN_VALID = _M  # fewest valid samples a segment needs (the penalty's null space has dimension m)
+# Above this many coefficients the three collocations run one after the other: stacked, their
+# temporaries leave the cache (2-3x slower measured at 30,000); below, per-call overhead dominates.
+_STACKED_MAX = 20_000
 
 
 @dataclass(frozen=True)
@@ -408,20 +411,24 @@ def _smoothing_spline(
     y: FloatArray, w: NDArray[np.bool_], T: float, fc_over_fs: float, derivatives: bool
 ) -> list[FloatArray]:
     q, c = _fit_spline(y, w, T, fc_over_fs)
-    if not derivatives:
-        s = _collocate(c, _stencils()[0])
-        s += q[0]  # = q[0] + s, in place (fewer large temporaries)
-        return [s]
-    # value and both derivatives in one pass over the taps (the sums of _collocate, in its order)
+    if not derivatives or c.size > _STACKED_MAX:
+        v0, v1, v2, _ = _stencils()
+        out = []
+        for k, v in enumerate((v0, v1 / T, v2 / T**2) if derivatives else (v0,)):
+            s = _collocate(c, v)
+            s += q[k]  # = q[k] + s, in place (fewer large temporaries)
+            out.append(s)
+        return out
+    # small: value and both derivatives in one pass over the taps (_collocate's sums, in its order)
     L = c.shape[0] - 4
     stencils = _value_derivative_stencils(T)  # (3, 5)
-    out = np.multiply(stencils[:, 0, None, None], c[None, 0:L])
-    tmp = np.empty_like(out)
+    both = np.multiply(stencils[:, 0, None, None], c[None, 0:L])
+    tmp = np.empty_like(both)
     for a in range(1, 5):
-        out += np.multiply(stencils[:, a, None, None], c[None, a : a + L], out=tmp)
+        both += np.multiply(stencils[:, a, None, None], c[None, a : a + L], out=tmp)
     for k in range(3):
-        out[k] += q[k]
-    return [out[0], out[1], out[2]]
+        both[k] += q[k]
+    return [both[0], both[1], both[2]]
 
 
 @lru_cache(maxsize=8)
