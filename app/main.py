@@ -86,7 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
-    app.add_middleware(LoginRateLimitMiddleware)
+    app.add_middleware(LoginRateLimitMiddleware, sessions=app.state.sessionmaker)
     app.add_middleware(SecurityHeadersMiddleware)  # outermost: also on 429s and CORS answers
 
     @app.get("/api/v1/health", tags=["health"])

@@ -6,11 +6,13 @@ Both are plain ASGI (no BaseHTTPMiddleware), so streamed responses and uploads s
 from __future__ import annotations
 
 import json
-import threading
-import time
-from collections import OrderedDict, deque
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
+
+from anyio.to_thread import run_sync
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.auth.login_limit import FailureWindow
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -56,69 +58,35 @@ class SecurityHeadersMiddleware:
         await self.app(scope, receive, send_with_headers)
 
 
-class FailureWindow:
-    """Failure timestamps per key within a sliding window; bounded in keys (oldest dropped)."""
-
-    def __init__(self, *, limit: int, window_s: float, max_keys: int = 10_000) -> None:
-        self.limit, self.window_s, self.max_keys = limit, window_s, max_keys
-        self._hits: OrderedDict[str, deque[float]] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def _recent(self, key: str, now: float) -> deque[float] | None:
-        hits = self._hits.get(key)
-        if hits is None:
-            return None
-        while hits and hits[0] <= now - self.window_s:
-            hits.popleft()
-        if not hits:
-            del self._hits[key]
-            return None
-        return hits
-
-    def retry_after(self, key: str, now: float | None = None) -> float:
-        """Seconds until ``key`` may try again (0: not limited)."""
-        now = time.monotonic() if now is None else now
-        with self._lock:
-            hits = self._recent(key, now)
-            if hits is None or len(hits) < self.limit:
-                return 0.0
-            return max(0.0, hits[-self.limit] + self.window_s - now)
-
-    def fail(self, key: str, now: float | None = None) -> None:
-        now = time.monotonic() if now is None else now
-        with self._lock:
-            hits = self._recent(key, now)
-            if hits is None:
-                hits = self._hits[key] = deque(maxlen=self.limit)
-                while len(self._hits) > self.max_keys:
-                    self._hits.popitem(last=False)
-            hits.append(now)
-
-    def clear(self, key: str) -> None:
-        with self._lock:
-            self._hits.pop(key, None)
-
-
 LOGIN_PATHS = frozenset({"/api/v1/auth/token", "/api/v1/auth/session"})
 _MAX_LOGIN_BODY = 64 * 1024
 
 
 class LoginRateLimitMiddleware:
     """429 (with Retry-After) on the login routes after too many failures within a window, counted
-    per account (the email, case-insensitive) and per client address. While limited even the right
-    password is refused; a success clears the account's count."""
+    per account (the email, case-insensitive) and per client address, in the database (one limit
+    for every API process: app.auth.login_limit). While limited even the right password is
+    refused; a success clears the account's count."""
 
     def __init__(
         self,
         app: ASGIApp,
         *,
+        sessions: sessionmaker[Session],
         per_account: int = 5,
         per_address: int = 20,
         window_s: float = 900.0,
     ) -> None:
         self.app = app
-        self.accounts = FailureWindow(limit=per_account, window_s=window_s)
-        self.addresses = FailureWindow(limit=per_address, window_s=window_s)
+        self.accounts = FailureWindow(sessions, limit=per_account, window_s=window_s)
+        self.addresses = FailureWindow(sessions, limit=per_address, window_s=window_s)
+
+    def _retry_after(self, address: str, account: str) -> float:
+        return max(self.addresses.retry_after(address), self.accounts.retry_after(account))
+
+    def _failed(self, address: str, account: str) -> None:
+        self.addresses.fail(address)
+        self.accounts.fail(account)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope.get("method") != "POST" or scope.get("path") not in LOGIN_PATHS:
@@ -137,7 +105,7 @@ class LoginRateLimitMiddleware:
                 return
         address = "ip:" + (scope.get("client") or ("unknown",))[0]
         account = "email:" + _email(body)
-        wait = max(self.addresses.retry_after(address), self.accounts.retry_after(account))
+        wait = await run_sync(self._retry_after, address, account)
         if wait > 0:
             await _reply(
                 send,
@@ -164,10 +132,9 @@ class LoginRateLimitMiddleware:
 
         await self.app(scope, replay, watch)
         if status == 401:
-            self.addresses.fail(address)
-            self.accounts.fail(account)
+            await run_sync(self._failed, address, account)
         elif 200 <= status < 300:
-            self.accounts.clear(account)
+            await run_sync(self.accounts.clear, account)
 
 
 def _email(body: bytes) -> str:

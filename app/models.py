@@ -46,6 +46,18 @@ class User(Base):
     lab: Mapped[Lab] = relationship()
 
 
+class LoginFailure(Base):
+    """A failed login attempt, one row per counted key: the account (its e-mail) and the client
+    address, each stored only as a sha256 (no e-mail or address in the table). In the database so
+    that the limit holds across every API process and host (app.middleware)."""
+
+    __tablename__ = "login_failures"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    key_hash: Mapped[str] = mapped_column(String(64), index=True)
+    failed_at: Mapped[datetime] = mapped_column(UTCDateTime(), index=True)
+
+
 class ApiToken(Base):
     """A bearer token or a browser session; only the sha256 of the secret is stored."""
 

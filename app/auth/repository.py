@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from app.models import ApiToken, Lab, User
+from app.models import ApiToken, Lab, LoginFailure, User
 
 
 def get_lab_by_name(db: Session, name: str) -> Lab | None:
@@ -51,3 +51,30 @@ def get_token_by_hash(db: Session, token_hash: str) -> ApiToken | None:
 
 def get_token(db: Session, token_id: int) -> ApiToken | None:
     return db.get(ApiToken, token_id)
+
+
+def recent_login_failures(db: Session, key_hash: str, *, since: datetime, limit: int) -> list[datetime]:
+    """The newest ``limit`` failure times of one key after ``since``, oldest first."""
+    rows = db.scalars(
+        select(LoginFailure.failed_at)
+        .where(LoginFailure.key_hash == key_hash, LoginFailure.failed_at > since)
+        .order_by(LoginFailure.failed_at.desc())
+        .limit(limit)
+    ).all()
+    return list(reversed(rows))
+
+
+def add_login_failure(db: Session, key_hash: str, at: datetime) -> None:
+    db.add(LoginFailure(key_hash=key_hash, failed_at=at))
+
+
+def delete_login_failures(
+    db: Session, *, key_hash: str | None = None, before: datetime | None = None
+) -> None:
+    """Forget one key's failures (``key_hash``), or every failure older than ``before``."""
+    stmt = delete(LoginFailure)
+    if key_hash is not None:
+        stmt = stmt.where(LoginFailure.key_hash == key_hash)
+    if before is not None:
+        stmt = stmt.where(LoginFailure.failed_at < before)
+    db.execute(stmt)

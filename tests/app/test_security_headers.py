@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
+from app.main import create_app
 from tests.app.conftest import Account
 
 
@@ -82,3 +83,52 @@ def test_success_clears_the_account_count(client: TestClient, account: Account) 
         assert client.post("/api/v1/auth/token", json=bad).status_code == 401
         assert client.post("/api/v1/auth/token", json=bad).status_code == 401
         assert client.post("/api/v1/auth/token", json=good).status_code == 200
+
+
+def test_the_login_limit_is_shared_by_every_api_process(settings, account: Account) -> None:  # type: ignore[no-untyped-def]
+    """Two API instances on one database (as two hosts behind the proxy) count into one limit,
+    and the table holds neither the e-mail nor the address, only their hashes."""
+    from sqlalchemy import select
+
+    from app.db import make_engine, make_sessionmaker
+    from app.models import LoginFailure
+
+    bad = {"email": account.email, "password": "wrong"}
+    with (
+        TestClient(create_app(settings), raise_server_exceptions=False) as one,
+        TestClient(create_app(settings), raise_server_exceptions=False) as two,
+    ):
+        codes = [(one if i % 2 else two).post("/api/v1/auth/token", json=bad).status_code for i in range(5)]
+        assert codes == [401] * 5
+        assert one.post("/api/v1/auth/token", json=bad).status_code == 429
+        assert two.post("/api/v1/auth/token", json=bad).status_code == 429
+    engine = make_engine(settings.resolved_database_url)
+    with make_sessionmaker(engine)() as db:
+        keys = db.scalars(select(LoginFailure.key_hash)).all()
+    engine.dispose()
+    assert len(keys) == 10 and all(len(k) == 64 for k in keys)  # 5 per account key + 5 per address
+    assert not any(account.email.lower() in k or "testclient" in k for k in keys)
+
+
+def test_failures_older_than_the_window_no_longer_count(settings) -> None:  # type: ignore[no-untyped-def]
+    from app.auth.login_limit import FailureWindow
+    from app.db import make_engine, make_sessionmaker
+
+    engine = make_engine(settings.resolved_database_url)
+    window = FailureWindow(make_sessionmaker(engine), limit=3, window_s=60.0)
+    t0 = 1_800_000_000.0
+    for dt in (0.0, 10.0, 20.0):
+        window.fail("email:a@b.c", now=t0 + dt)
+    assert window.retry_after("email:a@b.c", now=t0 + 30.0) == 30.0  # the oldest leaves at t0 + 60
+    assert window.retry_after("email:other@b.c", now=t0 + 30.0) == 0.0
+    assert window.retry_after("email:a@b.c", now=t0 + 61.0) == 0.0
+    window.fail("email:x@b.c", now=t0 + 200.0)  # prunes what the window no longer sees
+    with make_sessionmaker(engine)() as db:
+        from sqlalchemy import func, select
+
+        from app.models import LoginFailure
+
+        assert db.scalar(select(func.count()).select_from(LoginFailure)) == 1
+    window.clear("email:x@b.c")
+    assert window.retry_after("email:x@b.c", now=t0 + 200.0) == 0.0
+    engine.dispose()
