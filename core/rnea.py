@@ -183,6 +183,32 @@ def _sub_scaled(
             out[k] -= np.multiply(v[k], s, out=tmp[k])
 
 
+def _rotate(
+    out: np.ndarray, r: np.ndarray, x: np.ndarray, tmp: np.ndarray, *, transpose: bool, spec: str
+) -> None:
+    """out = Rᵀx (``transpose``) or R x, component-major and broadcasting: r (3, 3, *batch), x (3,
+    *batch) or (3, n_vectors, *batch) (then out (3, n_vectors, *batch)); tmp: scratch of out's
+    shape; spec: the same product as an einsum. Summed in component order either way (the same
+    values): rows of up to ``_ROTATE_MAX`` frames in three multiplies and two adds, longer ones by
+    einsum (measured here: einsum takes about twice as long on rows up to 2,048 frames, less
+    beyond)."""
+    if out.shape[-1] > _ROTATE_MAX:
+        np.einsum(spec, r, x, out=out)
+        return
+    extra = x.ndim > r.ndim - 1
+    for k in range(3):
+        rk = r[k] if transpose else r[:, k]
+        if extra:
+            rk = rk[:, None]
+        if k == 0:
+            np.multiply(rk, x[0][None], out=out)
+        else:
+            out += np.multiply(rk, x[k][None], out=tmp)
+
+
+_ROTATE_MAX = 2048
+
+
 # -------------------------------------------------------------------------------- RNEA
 
 
@@ -451,7 +477,7 @@ def _tree_block(
     tc = data.tau_cm[:, sl]  # (24, m)
     rel, w_r, dw_r, cc, sc = _triples(data, qT, qdT, qddT)
     t2, t2b = _buf(data, "t2", (2, m)), _buf(data, "t2b", (2, m))
-    t32 = _buf(data, "t32", (3, 2, m))
+    t32, t352 = _buf(data, "t32", (3, 2, m)), _buf(data, "t352", (3, 5, 2, m))
 
     # ------------------------------------------------ outward: J1..J3 (R = I, ω = 0), J4..J6
     st[:, 0, 0] = w_r[:, 0]
@@ -461,7 +487,7 @@ def _tree_block(
     for ax, dof in ((0, 1), (1, 0), (2, 2)):
         np.subtract(qddT[dof], g[ax], out=base[ax])
         pos[ax, 0] = qT[dof]
-    np.einsum("ikm,im->km", rel[:, :, 0], base, out=st[:, 5, 0])
+    _rotate(st[:, 5, 0], rel[:, :, 0], base, _buf(data, "t3", (3, m)), transpose=True, spec="ikm,im->km")
 
     # ------------------------------------------------ outward: hip, knee, ankle of both legs
     a = _buf(data, "a_o", (3, 2, m))  # the parent's v̇, then its joint origin's (the transfer)
@@ -487,8 +513,8 @@ def _tree_block(
             _add_cross(a, w, np.multiply(pd, 2.0, out=_buf(data, "pd2", (3, 2, m))), t2)
             a += pdd
         y = st[:, :, child]
-        np.einsum("kjsm,kvsm->jvsm", rel[:, :, child], x[:, :5], out=y[:, :5])
-        np.einsum("kjsm,ksm->jsm", rel[:, :, child], a, out=y[:, 5])
+        _rotate(y[:, :5], rel[:, :, child], x[:, :5], t352, transpose=True, spec="kjsm,kvsm->jvsm")
+        _rotate(y[:, 5], rel[:, :, child], a, t32, transpose=True, spec="kjsm,ksm->jsm")
         _add_cross(y[:, 1], y[:, 0], w_r[:, child], t2)
         y[:, 1] += dw_r[:, child]
         y[:, 0] += w_r[:, child]
@@ -504,10 +530,10 @@ def _tree_block(
         wr[:, 1, b] -= ml
 
     # ------------------------------------------------ inward: ankle, knee, hip, then the root
-    u = _buf(data, "u", (3, 2, 2, m))
+    u, t322 = _buf(data, "u", (3, 2, 2, m)), _buf(data, "t322", (3, 2, 2, m))
     for k in (2, 1, 0):
         child = slice(1 + k, 7, 3)
-        np.einsum("ijsm,jvsm->ivsm", rel[:, :, child], wr[:, :, child], out=u)
+        _rotate(u, rel[:, :, child], wr[:, :, child], t322, transpose=False, spec="ijsm,jvsm->ivsm")
         p, _, _, nz = _leg_offset(model, moving, k)
         if p is not None:
             _add_cross(u[:, 1], p, u[:, 0], t2, nz, ALL)
