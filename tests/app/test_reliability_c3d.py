@@ -129,4 +129,7 @@ def test_a_crashing_read_leaves_no_temporary_file(
     assert r.status_code == 422 and "crashed" in r.json()["detail"]
     r = upload(client, account, session_id, c3d("PiGKad_Motion.c3d"))
     assert r.status_code == 202
+    # the queued analysis reads the same bytes through a temporary file of its own: wait for it
+    # (checking while it runs saw that file, still in use, on a loaded CI machine)
+    assert wait_job(client, account, r.json()["job_id"], timeout_s=120)["status"] == "done"
     assert list(scratch.iterdir()) == []
