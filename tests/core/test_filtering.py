@@ -1,7 +1,5 @@
 """Tests for core.filtering: transfer functions, null space, derivatives, gaps, shapes, errors."""
 
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -284,20 +282,15 @@ def test_multicolumn_equals_per_column(method: Method) -> None:
     np.testing.assert_array_equal(valid_mask(x, spec), expected)
 
 
-def test_six_column_signal_and_speed() -> None:
+def test_six_column_signal_and_a_large_input() -> None:
+    """Shapes and finiteness on a 6-channel plate-like signal and on 10,000 x 36 (the size whose
+    speed bench/bench_filter.py measures; docs/performance.md has the figures, not this test)."""
     fs = 1000.0
     x = np.random.default_rng(2).normal(size=(3000, 6))
     assert lowpass(x, fs).shape == (3000, 6)
     big = np.random.default_rng(0).normal(size=(10_000, 36))
-    smooth_derivatives(big, 100.0)  # warm-up
-    best = min(_timed(lambda: smooth_derivatives(big, 100.0)) for _ in range(3))
-    assert best < 0.25, best  # target "well under 100 ms" measured in docs/performance.md; CI headroom
-
-
-def _timed(f: Callable[[], object]) -> float:
-    t0 = time.perf_counter()
-    f()
-    return time.perf_counter() - t0
+    for out in smooth_derivatives(big, 100.0):
+        assert out.shape == big.shape and np.isfinite(out).all()
 
 
 # --- bad input -----------------------------------------------------------------------------------------
