@@ -224,14 +224,11 @@ def _strings(params: Any, group: str, name: str) -> list[str]:
     return out
 
 
-def _first_number(params: Any, group: str, name: str) -> float | None:
+def _first_number(params: _Parameters, group: str, name: str) -> float | None:
     try:
-        g = params[group]
-    except (KeyError, TypeError, IndexError):
+        return params[group].first_number(name)
+    except KeyError:
         return None
-    if isinstance(g, _Group):
-        return g.first_number(name)
-    return _first_finite(_value(params, group, name))
 
 
 def _first_finite(v: Any) -> float | None:
@@ -554,19 +551,19 @@ _SUBJECT_KEYS = frozenset(
 )
 
 
-def _subject(params: Any) -> Subject:
+def _subject(params: _Parameters) -> Subject:
     """Anthropometrics from PROCESSING (Vicon and Qualisys names) or SUBJECTS; zeros are unknown."""
     found: dict[str, float] = {}
     for group in ("SUBJECTS", "PROCESSING"):
         try:
             g = params[group]
-        except (KeyError, TypeError):
+        except KeyError:
             continue
         for key in g:
             norm = key.replace(" ", "").replace("_", "").lower()
             if norm not in _SUBJECT_KEYS:
                 continue
-            x = g.first_number(key) if isinstance(g, _Group) else _first_finite(g[key]["value"])
+            x = g.first_number(key)
             if x is not None:
                 found[norm] = x
 
