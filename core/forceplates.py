@@ -33,7 +33,7 @@ from scipy.signal import firwin, kaiserord, resample_poly
 
 from core.errors import NoForcePlatesError, ParameterError, UnsupportedPlateError
 from core.filtering import FilterSpec, lowpass
-from core.frames import cross
+from core.frames import cross, median
 from core.trial import ForcePlate, Side, Trial, Wrench
 
 SUPPORTED_TYPES = (1, 2, 3, 4)
@@ -577,15 +577,9 @@ def _percentile(v: np.ndarray, q: float) -> float:
 
 
 def _median_finite(d: np.ndarray) -> float:
-    """``np.nanmedian`` of a 1-D array (the mean of the two middle values for an even count, by
-    partition), inf when no value is finite."""
+    """``np.nanmedian`` of a 1-D array, inf when no value is finite."""
     v = d[np.isfinite(d)]
-    n = v.size
-    if n == 0:
-        return np.inf
-    i, j = (n - 1) // 2, n // 2
-    part = np.partition(v, (i, j))
-    return float((part[i] + part[j]) / 2.0)
+    return median(v) if v.size else np.inf
 
 
 def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:

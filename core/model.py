@@ -226,37 +226,6 @@ def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.n
     return mass, com, inertia
 
 
-def _segment_arrays(
-    bodies: tuple[str, ...], inertias: Mapping[str, SegmentInertia]
-) -> tuple[list[float], np.ndarray, np.ndarray]:
-    """Checked masses (kg), COMs (n_bodies, 3) m and inertias (n_bodies, 3, 3) kg·m² (as given) of
-    ``bodies``: batched checks, and :func:`_check_inertia` body by body (its error for the first
-    bad body) only when one fails."""
-    masses, coms, ins = [], [], []
-    for body in bodies:
-        p = inertias[body]
-        try:
-            masses.append(float(p.mass_kg))
-            coms.append(np.asarray(p.com_m, dtype=float))
-            ins.append(np.asarray(p.inertia_kgm2, dtype=float))
-        except (AttributeError, TypeError, ValueError):
-            break
-    ok = len(masses) == len(coms) == len(ins) == len(bodies) and all(
-        math.isfinite(m) and m >= 0 for m in masses) and all(c.shape == (3,) for c in coms) and all(
-        i.shape == (3, 3) for i in ins)
-    if ok:
-        com, inertia = np.array(coms), np.array(ins)
-        if np.isfinite(com).all() and np.isfinite(inertia).all():
-            scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
-            ok = not (np.abs(inertia - inertia.swapaxes(1, 2)).max(axis=(1, 2)) > 1e-9 * scale).any()
-        else:
-            ok = False
-    if not ok:
-        checked = [_check_inertia(body, inertias[body]) for body in bodies]
-        return [c[0] for c in checked], np.array([c[1] for c in checked]), np.array([c[2] for c in checked])
-    return masses, com, inertia
-
-
 def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray, *, diagonal: bool | None = None) -> None:
     """Every (3, 3) tensor of ``inertia`` (n_bodies, 3, 3) kg·m² (symmetric) positive semi-definite:
     one batched eigenvalue call (none when every tensor is diagonal: its eigenvalues are the
@@ -330,9 +299,10 @@ def build_model(
     com = np.zeros((nq, 3))
     inertia = np.zeros((nq, 3, 3))
     seg_dofs = list(body_dof.values())
-    masses, coms, given = _segment_arrays(tuple(body_dof), inertias)
-    mass[seg_dofs] = masses
-    com[seg_dofs] = coms
+    checked = [_check_inertia(body, inertias[body]) for body in body_dof]
+    mass[seg_dofs] = [c[0] for c in checked]
+    com[seg_dofs] = [c[1] for c in checked]
+    given = np.array([c[2] for c in checked])
     sym = 0.5 * (given + given.swapaxes(1, 2))
     inertia[seg_dofs] = sym
     diagonal = not np.any(sym[:, _OFF_DIAGONAL])
