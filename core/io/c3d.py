@@ -126,7 +126,7 @@ class _Parameters:
     def __getitem__(self, group: str) -> _Group:
         out = self._groups.get(group)
         if out is None:
-            out = self._groups[group] = _Group(self._sw, self._index[group], owner=self)
+            out = self._groups[group] = _Group(self._sw, self._index[group], owner=self._c)
         return out
 
 
@@ -134,8 +134,10 @@ class _Group(Mapping[str, dict[str, Any]]):
     """One group's parameters by name; where a file repeats a group, the last one wins (as in
     ``ezc3d.c3d``). Names come from ezc3d only when iterated; values on first lookup."""
 
-    def __init__(self, sw: Any, groups: list[Any], *, owner: _Parameters) -> None:
-        # The ezc3d groups are views into the C++ file object: the owner keeps it alive.
+    def __init__(self, sw: Any, groups: list[Any], *, owner: Any) -> None:
+        # The ezc3d groups are views into the C++ file object: ``owner`` (that object) keeps it
+        # alive. Not the _Parameters: that would be a reference cycle, and the whole C++ file
+        # would wait for the garbage collector instead of going when the last user drops it.
         self._sw, self._groups, self._owner = sw, groups, owner
         self._values: dict[str, dict[str, Any]] = {}
         self._listed: dict[str, Any] | None = None  # name -> parameter, once iterated

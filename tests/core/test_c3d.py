@@ -477,3 +477,24 @@ def test_a_parameter_group_keeps_the_file_it_reads_alive():
     gc.collect()
     assert len(group["LABELS"]["value"]) > 0
     assert group.first_number("RATE") == 100.0
+
+
+def test_a_read_trial_leaves_no_reference_cycle():
+    """Dropping a trial frees ezc3d's C++ copy of the file at once: nothing of a read (nor of an
+    analysis of it) waits for the garbage collector (a cycle through the lazily converted
+    parameters once kept the whole file in memory until the next collection)."""
+    import gc
+
+    from core.analysis import analyze
+
+    gc.collect()
+    gc.disable()
+    try:
+        trial = read_c3d(DATA / "PiGKad_Motion.c3d")
+        del trial
+        assert gc.collect() == 0
+        result = analyze(read_c3d(DATA / "PiGKad_Motion.c3d"))
+        del result
+        assert gc.collect() == 0
+    finally:
+        gc.enable()
