@@ -53,8 +53,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
-from scipy.linalg import LinAlgError, cholesky_banded
-from scipy.linalg.lapack import dpbtrs
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbtrf, dpbtrs
 from scipy.signal import butter, sosfiltfilt
 
 from core.errors import ParameterError
@@ -524,11 +524,18 @@ def _banded_factor(L: int, lam: float, w_bits: bytes) -> FloatArray:
     if L >= _EDGE + 7 and w.all():
         # unit weights: the band is constant away from the ends; its columns are those of a short one
         start, middle, end = _unit_band(lam)
-        ab = np.empty((6, L + 4))
+        ab = np.empty((6, L + 4), order="F")  # LAPACK's layout: no copy on the way in
         ab[:, :_EDGE], ab[:, _EDGE : L + 4 - _EDGE], ab[:, L + 4 - _EDGE :] = start, middle[:, None], end
     else:
         ab = _band(L, lam, w)
-    factor = np.asarray(cholesky_banded(ab, check_finite=False), dtype=np.float64)
+    # LAPACK dpbtrf, what ``scipy.linalg.cholesky_banded`` calls, without its argument checks and
+    # batching wrapper; ab is ours, so it is factored in place
+    factor, info = dpbtrf(ab, lower=0, overwrite_ab=1)
+    if info > 0:
+        raise LinAlgError(f"{info}-th leading minor not positive definite")
+    if info < 0:
+        raise LinAlgError(f"dpbtrf: illegal value in argument {-info}")
+    factor = np.asarray(factor, dtype=np.float64)
     factor.setflags(write=False)
     return factor
 
@@ -539,7 +546,7 @@ _EDGE = 10  # columns at either end of the band that see the end of the data (5 
 def _band(L: int, lam: float, w: FloatArray) -> FloatArray:
     """B^T W B + lam G (L + 4 coefficients) in upper banded storage: ab[5 + i - j, j] = Q[i, j], i <= j."""
     v0, _, _, E = _stencils()
-    ab = np.zeros((6, L + 4))
+    ab = np.zeros((6, L + 4), order="F")
     for a in range(6):
         for b_ in range(a, 6):
             ab[5 - (b_ - a), b_ : b_ + L - 1] += lam * E[a, b_]
