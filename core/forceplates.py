@@ -543,18 +543,28 @@ def assign_plates(
         if v not in ("left", "right", "unusable"):
             raise ParameterError("override", f"plate {k}: {v!r} is not left, right or unusable")
     markers = foot_markers if foot_markers is not None else default_foot_markers(trial)
-    feet: dict[str, np.ndarray] = {}  # side -> (n, k, 3) landmark trajectories
+    # every side's landmarks in one (n, k_left + k_right, 3) stack; feet[side] are views of it
+    spans: dict[str, slice] = {}
+    labels: list[str] = []
     for side in ("left", "right"):
-        labels = list(markers.get(side, []))
-        if labels:
-            feet[side] = np.stack([_point(trial, lbl) for lbl in labels], axis=1)
+        mine = list(markers.get(side, []))
+        if mine:
+            spans[side] = slice(len(labels), len(labels) + len(mine))
+            labels.extend(mine)
+    pts = np.stack([_point(trial, lbl) for lbl in labels], axis=1) if labels else None
+    feet = {side: pts[:, span] for side, span in spans.items()} if pts is not None else {}
+    contacts = {p.index: [(a, b) for a, b in _segments(p.at_points.loaded) if b - a >= 2]
+                for p in trial.plates}
+    low: dict[str, np.ndarray] = {}
+    if pts is not None and any(contacts.values()):  # the ground test only where a contact reads it
+        grounded = _grounded(pts, trial.rate_hz)
+        low = {side: grounded[:, span] for side, span in spans.items()}
 
     sides: dict[int, str] = {}
     reasons: dict[int, str] = {}
     involved: dict[int, tuple[str, ...]] = {}
-    low = {side: _grounded(pts, trial.rate_hz) for side, pts in feet.items()}
     for plate in trial.plates:
-        side, reason, inv = _assign_one(plate, feet, low)
+        side, reason, inv = _assign_one(plate, contacts[plate.index], feet, low)
         sides[plate.index], reasons[plate.index], involved[plate.index] = side, reason, inv
     for k, v in override.items():
         sides[k] = v
@@ -564,16 +574,26 @@ def assign_plates(
     )
 
 
-def _percentile(v: np.ndarray, q: float) -> float:
-    """``np.percentile(v, q)`` (linear interpolation) of a 1-D array by partition; NaN if empty."""
-    n = v.size
-    if n == 0:
-        return float("nan")
-    pos = q / 100.0 * (n - 1)
-    i = int(pos)
-    j = min(i + 1, n - 1)
-    part = np.partition(v, (i, j))
-    return float(part[i] + (pos - i) * (part[j] - part[i]))
+def _percentile(v: np.ndarray, q: float) -> np.ndarray | float:
+    """``np.nanpercentile(v, q, axis=0)`` (linear interpolation) of the finite values, by one
+    partition; NaN where a column has none. v: ``(n,)`` (returns a float) or ``(n, k)`` (``(k,)``)."""
+    a = np.asarray(v, dtype=float).reshape(v.shape[0], math.prod(v.shape[1:]))
+    finite = np.isfinite(a)
+    a = np.where(finite, a, np.nan)  # NaN sorts last, so the finite values come first
+    count = np.count_nonzero(finite, axis=0)
+    pos = q / 100.0 * (count - 1)
+    i = pos.astype(np.intp)  # truncation (pos >= 0 wherever a column has a value)
+    j = np.minimum(i + 1, count - 1)
+    ok = count > 0
+    i, j = np.where(ok, i, 0), np.where(ok, j, 0)
+    if a.shape[0]:
+        a.partition(np.unique(np.concatenate([i, j])), axis=0)
+        cols = np.arange(a.shape[1])
+        lo, hi = a[i, cols], a[j, cols]
+        out = np.where(ok, lo + (pos - i) * (hi - lo), np.nan)
+    else:
+        out = np.full(a.shape[1], np.nan)
+    return out.reshape(v.shape[1:]) if v.ndim > 1 else float(out[0])
 
 
 def _median_finite(d: np.ndarray) -> float:
@@ -588,7 +608,7 @@ def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
     passes low but fast)."""
     z = pts[:, :, 2]
     finite = np.isfinite(z)
-    ground = np.array([_percentile(z[finite[:, k], k], 5.0) for k in range(z.shape[1])])
+    ground = _percentile(z, 5.0)
     if pts.shape[0] > 1:
         xy = pts[:, :, :2]
         step = np.empty_like(xy)  # np.gradient's values: central inside, one-sided at the ends
@@ -603,10 +623,14 @@ def _grounded(pts: np.ndarray, rate_hz: float) -> np.ndarray:
 
 
 def _assign_one(
-    plate: ForcePlate, feet: dict[str, np.ndarray], low: dict[str, np.ndarray]
+    plate: ForcePlate,
+    contacts: list[tuple[int, int]],
+    feet: dict[str, np.ndarray],
+    low: dict[str, np.ndarray],
 ) -> tuple[str, str, tuple[str, ...]]:
+    """One plate's side, reason and involved feet from its contacts ([start, stop) point frames,
+    at least 2 long), the feet's landmarks (n, k, 3) and their grounded flags (n, k)."""
     w = plate.at_points
-    contacts = [(a, b) for a, b in _segments(w.loaded) if b - a >= 2]
     if not contacts:
         return "unusable", "not loaded", ()
     if not feet:
