@@ -713,40 +713,40 @@ def foot_wrenches(trial: Trial, assignment: PlateAssignment) -> dict[Side, FootL
     side: Side
     for side in ("left", "right"):
         f = np.zeros((n, 3))
-        m0 = np.zeros((n, 3))
-        hz = np.zeros(n)
         on = np.zeros(n, dtype=bool)
         invalid = np.zeros(n, dtype=bool)
+        count = np.zeros(n, dtype=int)
+        cop = np.full((n, 3), np.nan)  # where one plate is loaded: its own COP and free moment, exactly
+        free = np.zeros((n, 3))
+        mine: list[Wrench] = []
         for idx, s in assignment.sides.items():
             w = by_index[idx].at_points
             if s == side:
-                cop = np.where(w.loaded[:, None], w.cop, 0.0)
+                mine.append(w)
                 f += w.force
-                m0 += cross(cop, w.force)
-                m0 += w.free_moment
-                hz += cop[:, 2] * w.force[:, 2]
                 on |= w.loaded
+                count += w.loaded
+                cop[w.loaded] = w.cop[w.loaded]
+                free[w.loaded] = w.free_moment[w.loaded]
             elif s == "unusable" and side in assignment.involved.get(idx, ("left", "right")):
                 invalid |= w.loaded
-        count = np.zeros(n, dtype=int)
-        single_cop = np.full((n, 3), np.nan)
-        single_free = np.zeros((n, 3))
-        for idx, s in assignment.sides.items():
-            w = by_index[idx].at_points
-            if s == side:
-                count += w.loaded
-                single_cop[w.loaded] = w.cop[w.loaded]
-                single_free[w.loaded] = w.free_moment[w.loaded]
-        fz = np.where(on, f[:, 2], 1.0)
-        h = hz / fz
-        px = (h * f[:, 0] - m0[:, 1]) / fz
-        py = (m0[:, 0] + h * f[:, 1]) / fz
-        cop = np.column_stack([px, py, h])
-        tz = m0[:, 2] - (px * f[:, 1] - py * f[:, 0])
-        free = np.column_stack([np.zeros(n), np.zeros(n), np.where(on, tz, 0.0)])
-        one = count == 1  # one plate under the foot: its own COP and free moment, exactly
-        cop[one] = single_cop[one]
-        free[one] = single_free[one]
-        cop[~on] = np.nan
+        many = count > 1
+        if many.any():  # frames with several loaded plates under the foot: the COP of their sum
+            fm = f[many]
+            m0 = np.zeros((len(fm), 3))
+            hz = np.zeros(len(fm))
+            for w in mine:
+                force = w.force[many]
+                c = np.where(w.loaded[many, None], w.cop[many], 0.0)
+                m0 += cross(c, force)
+                m0 += w.free_moment[many]
+                hz += c[:, 2] * force[:, 2]
+            fz = fm[:, 2]
+            h = hz / fz
+            px = (h * fm[:, 0] - m0[:, 1]) / fz
+            py = (m0[:, 0] + h * fm[:, 1]) / fz
+            cop[many] = np.column_stack([px, py, h])
+            free[many] = 0.0
+            free[many, 2] = m0[:, 2] - (px * fm[:, 1] - py * fm[:, 0])
         out[side] = FootLoad(force=f, cop=cop, free_moment=free, on_plate=on, invalid=invalid)
     return out

@@ -409,6 +409,46 @@ def test_foot_wrenches_sum_the_assigned_plates(trials):
     assert left.force.shape == (t.n_frames, 3)
 
 
+def test_two_plates_loaded_at_once_under_one_foot_keep_the_total_moment(trials):
+    """Where two plates carry one foot at the same frame, the foot's force, COP (at the force-weighted
+    height) and vertical free moment give the plates' total moment about the lab origin; where one plate
+    carries it, its own COP and free moment, exactly."""
+    from dataclasses import replace
+
+    from core.forceplates import PlateAssignment
+    from core.frames import cross
+    from core.trial import Wrench
+
+    t = trials["GaitMotion.c3d"]
+    p1 = t.plates[0]
+    w1 = p1.at_points
+    loaded = w1.loaded.copy()
+    loaded[np.flatnonzero(loaded)[:10]] = False  # plate 3 is stepped on a little later
+    free3 = np.zeros_like(w1.free_moment)
+    free3[loaded, 2] = 0.7
+    w3 = Wrench(
+        force=np.where(loaded[:, None], 0.5 * w1.force, 0.0),
+        cop=np.where(loaded[:, None], w1.cop + [0.3, 0.05, 0.01], np.nan),
+        free_moment=free3, loaded=loaded,
+    )  # fmt: skip
+    trial = replace(t, plates=(*t.plates, replace(p1, index=3, at_points=w3)))
+    a = PlateAssignment(sides={1: "left", 2: "right", 3: "left"}, reasons={}, involved={})
+    left = foot_wrenches(trial, a)["left"]
+    np.testing.assert_array_equal(left.force, w1.force + w3.force)
+    both = w1.loaded & w3.loaded
+    only1 = w1.loaded & ~w3.loaded
+    assert both.sum() > 10 and only1.sum() == 10
+    np.testing.assert_array_equal(left.cop[only1], w1.cop[only1])
+    np.testing.assert_array_equal(left.free_moment[only1], w1.free_moment[only1])
+    total = sum(cross(w.cop[both], w.force[both]) + w.free_moment[both] for w in (w1, w3))
+    foot = cross(left.cop[both], left.force[both]) + left.free_moment[both]
+    np.testing.assert_allclose(foot, total, rtol=1e-9, atol=1e-9)
+    height = (w1.cop[both, 2] * w1.force[both, 2] + w3.cop[both, 2] * w3.force[both, 2]) / left.force[both, 2]
+    np.testing.assert_allclose(left.cop[both, 2], height, rtol=1e-12)
+    np.testing.assert_array_equal(left.free_moment[both, :2], 0.0)
+    assert np.isnan(left.cop[~left.on_plate]).all() and not left.free_moment[~left.on_plate].any()
+
+
 def test_foot_on_an_overridden_unusable_plate_is_invalid(trials):
     t = trials["Qualisys.c3d"]
     loads = foot_wrenches(t, assign_plates(t, override={1: "unusable"}))
@@ -470,6 +510,27 @@ def test_low_percentile_of_a_landmark_equals_numpy():
         v = rng.normal(size=n)
         assert _percentile(v, 5.0) == pytest.approx(np.percentile(v, 5.0), abs=1e-12)
     assert np.isnan(_percentile(np.array([]), 5.0))
+
+
+def test_low_percentile_of_every_landmark_at_once_equals_numpy_column_by_column():
+    """Column-wise (one partition for all landmarks) it is each column's own percentile of its finite
+    values, bit for bit, and NaN for a column with none."""
+    from core.forceplates import _percentile
+
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 9, 408):
+        z = rng.normal(size=(n, 6))
+        z[rng.random(z.shape) < 0.3] = np.nan
+        z[:, 4] = np.nan
+        got = _percentile(z, 5.0)
+        assert got.shape == (6,) and np.isnan(got[4])
+        for k in (0, 1, 2, 3, 5):
+            v = z[np.isfinite(z[:, k]), k]
+            if v.size:
+                assert got[k] == _percentile(v, 5.0)
+                assert got[k] == pytest.approx(np.percentile(v, 5.0), abs=1e-12)
+            else:
+                assert np.isnan(got[k])
 
 
 @pytest.mark.parametrize(("spf", "n"), [(2, 400), (5, 400), (10, 403), (16, 360), (20, 281)])
