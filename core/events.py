@@ -97,7 +97,7 @@ def _extrema(y: np.ndarray, rate: float, *, maxima: bool) -> list[int]:
     out: list[int] = []
     finite = np.isfinite(y)
     for a, b in [(0, y.size)] if finite.all() else _segments(finite):
-        if b - a < 5 or np.ptp(y[a:b]) < MIN_PROMINENCE_M:
+        if b - a < 5 or y[a:b].max() - y[a:b].min() < MIN_PROMINENCE_M:
             continue  # no peak is more prominent than the segment's range
         seg = y[a:b] if maxima else -y[a:b]
         peaks, _ = find_peaks(seg, distance=max(1, int(MIN_STEP_S * rate)), prominence=MIN_PROMINENCE_M)
@@ -139,11 +139,11 @@ def merge_events(events: list[Event], *, merge_window_s: float = 0.15) -> tuple[
     """Sorted events with one per contact: same side and kind within the window, by priority."""
     ranked = sorted(events, key=lambda e: (PRIORITY[e.source], e.time_s))
     kept: list[Event] = []
+    times: dict[tuple[str, str], list[float]] = {}  # (side, kind) -> times kept so far
     for e in ranked:
-        clash = any(
-            k.side == e.side and k.kind == e.kind and abs(k.time_s - e.time_s) < merge_window_s for k in kept
-        )
-        if not clash:
+        same = times.setdefault((e.side, e.kind), [])
+        if not any(abs(t - e.time_s) < merge_window_s for t in same):
+            same.append(e.time_s)
             kept.append(e)
     return tuple(sorted(kept, key=lambda e: (e.time_s, e.side, e.kind)))
 
