@@ -100,13 +100,15 @@ ALL = (True, True, True)
 @lru_cache(maxsize=64)
 def _cross_terms(
     nz_a: tuple[bool, bool, bool], nz_b: tuple[bool, bool, bool]
-) -> tuple[list[int], list[int], list[int], int]:
+) -> tuple[list[int], np.ndarray, np.ndarray, int]:
     """The products of a × b that may be non-zero: (rows of out, of a, of b, how many are added),
-    the added ones (out[i] += a[j] b[k]) before the subtracted ones (out[i] -= a[k] b[j])."""
+    the added ones (out[i] += a[j] b[k]) before the subtracted ones (out[i] -= a[k] b[j]); the
+    rows of a and b as index arrays (``take`` converts a list on every call)."""
     plus = [(i, j, k) for i, j, k in _CYCLIC if nz_a[j] and nz_b[k]]
     minus = [(i, k, j) for i, j, k in _CYCLIC if nz_a[k] and nz_b[j]]
     rows = plus + minus
-    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows], len(plus)
+    return ([r[0] for r in rows], np.array([r[1] for r in rows], dtype=np.intp),
+            np.array([r[2] for r in rows], dtype=np.intp), len(plus))
 
 
 _CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
