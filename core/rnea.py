@@ -320,26 +320,22 @@ def _collect_offset_motion(offset_motion: Mapping[str, Arrays3] | None, n: int) 
     if not offset_motion:
         return None
     first = {"hip": 0, "knee": 3, "ankle": 6}
-    given: dict[tuple[int, int], list[np.ndarray]] = {}  # (joint 0 hip 1 knee 2 ankle, side) -> p, ṗ, p̈
+    buf = np.empty((3, 3, 3, 2, n))  # [hip, knee, ankle][p, ṗ, p̈] (3, 2, n), one block for one NaN check
+    given: dict[int, set[int]] = {}  # joint (0 hip, 1 knee, 2 ankle) -> the sides filled in
     for joint, arrays in offset_motion.items():
         side, _, name = joint.partition("_")
         if side not in SIDES or name not in first:
             raise ParameterError("offset_motion", f"unknown leg joint {joint!r}")
-        checked = [_frames_array(f"offset_motion.{joint}", a, n, 3) for a in arrays]
-        if len(checked) != 3:
-            raise ParameterError(f"offset_motion.{joint}", "must be (p, ṗ, p̈)")
-        given[first[name] // 3, SIDES.index(side)] = checked
-    used = sorted({j for j, _ in given})
-    if any((j, s) not in given for j in used for s in range(len(SIDES))):
+        j, s = first[name] // 3, SIDES.index(side)
+        for i, a in enumerate(arrays):
+            buf[j, i, :, s] = _frames_array(f"offset_motion.{joint}", a, n, 3).T
+        given.setdefault(j, set()).add(s)
+    used = sorted(given)
+    if any(len(given[j]) < len(SIDES) for j in used) or np.isnan(
+        buf[used] if len(used) < 3 else buf
+    ).all(axis=(2, 4)).any():
         raise ParameterError("offset_motion", "give both sides of a joint, or neither")
-    # one copy of all the arrays (n, 3) in [joint][p, ṗ, p̈][side] order (one NaN check: a row per
-    # array), then one transpose into buf [joint][p, ṗ, p̈] (3, 2, n)
-    stacked = np.concatenate([given[j, s][i] for j in used for i in range(3) for s in range(len(SIDES))])
-    if np.isnan(stacked.reshape(-1, 3 * n)).all(axis=1).any():
-        raise ParameterError("offset_motion", "give both sides of a joint, or neither")
-    buf = np.empty((len(used), 3, 3, len(SIDES), n))
-    np.copyto(buf, stacked.reshape(len(used), 3, len(SIDES), n, 3).transpose(0, 1, 4, 2, 3))
-    return {3 * j: (buf[u, 0], buf[u, 1], buf[u, 2]) for u, j in enumerate(used)}
+    return {3 * j: (buf[j, 0], buf[j, 1], buf[j, 2]) for j in used}
 
 
 def _collect_loads(model: ChainModel, f_ext: Mapping[str, Load] | None, n: int) -> dict[int, Load]:
