@@ -47,6 +47,7 @@ PROXIMAL = {
     **{f"{s}_knee": f"{s}_thigh" for s in SIDES},
     **{f"{s}_ankle": f"{s}_shank" for s in SIDES},
 }
+_PROXIMAL: Mapping[str, str] = MappingProxyType(dict(PROXIMAL))  # read-only: shared by every model
 OFFSET_KEYS = tuple(f"{s}_{j}" for s in SIDES for j in LEG_JOINTS)
 TRIPLE_AXES = (1, 0, 2)  # y, x, z
 
@@ -117,24 +118,25 @@ def _nonzero3(v: np.ndarray | None) -> tuple[bool, bool, bool]:
 
 
 def _tree_params(
-    body_dof: Mapping[str, int], offsets: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray,
-    *, diagonal: bool | None = None,
+    mass: np.ndarray, com: np.ndarray, inertia: np.ndarray, offsets: np.ndarray, *,
+    diagonal: bool | None = None,
 ) -> TreeParams:
-    """diagonal: every segment's inertia tensor is diagonal (computed when None)."""
-    dofs = [body_dof[b] for b in BODIES]
-    full = inertia[dofs].transpose(1, 2, 0)[..., None]  # (3, 3, 7, 1)
+    """The RNEA's stacks from the seven segments' mass (7,) kg, com (7, 3) m, inertia (7, 3, 3)
+    kg·m² (body order ``BODIES``) and the six leg joint offsets (6, 3) m (order ``OFFSET_KEYS``).
+    diagonal: every inertia tensor is diagonal (computed when None)."""
     if diagonal is None:
-        diagonal = not np.any(full[_OFF_DIAGONAL])
-    off: list[np.ndarray | None] = []
-    for k in range(3):
-        o = offsets[[6 + 3 * k, 15 + 3 * k]].T[:, :, None].copy()
-        off.append(o if any(o.ravel().tolist()) else None)
-    c = com[dofs].T[:, :, None].copy()
+        diagonal = not np.any(inertia[:, _OFF_DIAGONAL])
+    # (3 joints, 3 components, 2 sides, 1): offset[k] is the contiguous block of joint k
+    legs = offsets.reshape(2, 3, 3).transpose(1, 2, 0)[..., None].copy()
+    rows = legs.reshape(3, 6).tolist()
+    off = tuple(legs[k] if any(rows[k]) else None for k in range(3))
+    c = com.T[:, :, None].copy()
     return TreeParams(
-        mass=mass[dofs][:, None].copy(),
+        mass=mass[:, None].copy(),
         com=c,
-        inertia=np.einsum("ii...->i...", full).copy() if diagonal else full.copy(),
-        offset=tuple(off),
+        inertia=inertia.reshape(-1, 9)[:, ::4].T[:, :, None].copy() if diagonal
+        else inertia.transpose(1, 2, 0)[..., None].copy(),
+        offset=off,
         com_nz=_nonzero3(c),
         offset_nz=tuple(_nonzero3(o) for o in off),
     )
@@ -172,7 +174,7 @@ class ChainModel:
     tree: TreeParams = field(repr=False, compare=False)
     joints: tuple[str, ...] = JOINTS
     bodies: tuple[str, ...] = BODIES
-    proximal: Mapping[str, str] = field(default_factory=lambda: MappingProxyType(dict(PROXIMAL)))
+    proximal: Mapping[str, str] = field(default_factory=lambda: _PROXIMAL)
 
     @property
     def nq(self) -> int:
@@ -214,13 +216,14 @@ def _check_inertia(seg: str, p: SegmentInertia) -> tuple[float, np.ndarray, np.n
         raise ParameterError(f"segments.{seg}", "needs mass_kg, com_m (3,) and inertia_kgm2 (3, 3)") from exc
     if not math.isfinite(mass) or mass < 0:
         raise ParameterError(f"segments.{seg}.mass_kg", f"must be finite and >= 0 kg, got {mass}")
-    if com.shape != (3,) or not all(math.isfinite(x) for x in com.tolist()):
+    if com.shape != (3,) or not all(map(math.isfinite, com.tolist())):
         raise ParameterError(f"segments.{seg}.com_m", "must be a finite 3-vector in m")
     flat = inertia.ravel().tolist() if inertia.shape == (3, 3) else []
-    if not flat or not all(math.isfinite(x) for x in flat):
+    if not flat or not all(map(math.isfinite, flat)):
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be a finite 3x3 matrix in kg·m²")
-    scale = max(1.0, max(abs(x) for x in flat))
-    asym = max(abs(flat[3 * i + j] - flat[3 * j + i]) for i in range(3) for j in range(3))
+    scale = max(1.0, *map(abs, flat))
+    # |I_ij - I_ji| over the three pairs i < j (the diagonal and the mirrored pairs add nothing)
+    asym = max(abs(flat[1] - flat[3]), abs(flat[2] - flat[6]), abs(flat[5] - flat[7]))
     if asym > 1e-9 * scale:
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be symmetric")
     return mass, com, inertia
@@ -230,14 +233,12 @@ def _check_psd(bodies: tuple[str, ...], inertia: np.ndarray, *, diagonal: bool |
     """Every (3, 3) tensor of ``inertia`` (n_bodies, 3, 3) kg·m² (symmetric) positive semi-definite:
     one batched eigenvalue call (none when every tensor is diagonal: its eigenvalues are the
     diagonal; ``diagonal`` says so when already known); the first failing body is named."""
-    scale = np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
     if diagonal is None:
         diagonal = not np.any(inertia[:, _OFF_DIAGONAL])
-    if not diagonal:
-        low = np.linalg.eigvalsh(inertia).min(axis=1)
-    else:
-        low = np.diagonal(inertia, axis1=1, axis2=2).min(axis=1)
-    bad = low < -1e-12 * scale
+    low = inertia.reshape(-1, 9)[:, ::4].min(axis=1) if diagonal else np.linalg.eigvalsh(inertia).min(axis=1)
+    if low.min() >= 0.0:  # no negative eigenvalue: nothing to compare with the tolerance
+        return
+    bad = low < -1e-12 * np.maximum(1.0, np.abs(inertia).max(axis=(1, 2)))
     if bad.any():
         seg = bodies[int(np.argmax(bad))]
         raise ParameterError(f"segments.{seg}.inertia_kgm2", "must be positive semi-definite")
@@ -268,6 +269,13 @@ def _structure() -> tuple[tuple[str, ...], tuple[int, ...], tuple[str, ...], tup
 
 
 _STRUCTURE = _structure()
+_JOINT_INDEX = MappingProxyType(dict(_STRUCTURE[4]))  # read-only: one instance serves every model
+_BODY_DOF = MappingProxyType(dict(_STRUCTURE[5]))
+_BODY_INDEX = MappingProxyType({b: i for i, b in enumerate(BODIES)})
+# the bodies' links (the last dof of each triple, order BODIES) and the leg joints' first dofs
+# (order OFFSET_KEYS) as slices of the dofs
+_LINKS = slice(5, 24, 3)
+_LEG_JOINTS = slice(6, 24, 3)
 
 
 def build_model(
@@ -288,25 +296,24 @@ def build_model(
     if missing:
         raise ParameterError("offsets", "missing joint offsets for " + ", ".join(missing))
 
-    names, parents, types, axes, joint_index, body_dof = _STRUCTURE
+    names, parents, types, axes, _, _ = _STRUCTURE
     nq = len(names)
-    offsets_arr = np.zeros((nq, 3))
-    for side in SIDES:
-        for joint in LEG_JOINTS:
-            key = f"{side}_{joint}"
-            offsets_arr[joint_index[key].start] = _vector3(offsets[key], f"offsets.{key}")
-    mass = np.zeros(nq)
-    com = np.zeros((nq, 3))
-    inertia = np.zeros((nq, 3, 3))
-    seg_dofs = list(body_dof.values())
-    checked = [_check_inertia(body, inertias[body]) for body in body_dof]
-    mass[seg_dofs] = [c[0] for c in checked]
-    com[seg_dofs] = [c[1] for c in checked]
-    given = np.array([c[2] for c in checked])
+    legs = np.array([_vector3(offsets[key], f"offsets.{key}") for key in OFFSET_KEYS])  # (6, 3) m
+    checked = [_check_inertia(body, inertias[body]) for body in BODIES]
+    masses = np.array([c[0] for c in checked])  # (7,) kg
+    coms = np.array([c[1] for c in checked])  # (7, 3) m
+    given = np.array([c[2] for c in checked])  # (7, 3, 3) kg·m²
     sym = 0.5 * (given + given.swapaxes(1, 2))
-    inertia[seg_dofs] = sym
     diagonal = not np.any(sym[:, _OFF_DIAGONAL])
-    _check_psd(tuple(body_dof), sym, diagonal=diagonal)
+    _check_psd(BODIES, sym, diagonal=diagonal)
+    offsets_arr = np.zeros((nq, 3))
+    offsets_arr[_LEG_JOINTS] = legs
+    mass = np.zeros(nq)
+    mass[_LINKS] = masses
+    com = np.zeros((nq, 3))
+    com[_LINKS] = coms
+    inertia = np.zeros((nq, 3, 3))
+    inertia[_LINKS] = sym
     for arr in (offsets_arr, mass, com, inertia):
         arr.setflags(write=False)
     return ChainModel(
@@ -319,10 +326,10 @@ def build_model(
         com=com,
         inertia=inertia,
         inertias=MappingProxyType({b: inertias[b] for b in BODIES}),
-        joint_index=MappingProxyType(dict(joint_index)),
-        body_index=MappingProxyType({b: i for i, b in enumerate(BODIES)}),
-        body_dof=MappingProxyType(dict(body_dof)),
-        tree=_tree_params(body_dof, offsets_arr, mass, com, inertia, diagonal=diagonal),
+        joint_index=_JOINT_INDEX,
+        body_index=_BODY_INDEX,
+        body_dof=_BODY_DOF,
+        tree=_tree_params(masses, coms, sym, legs, diagonal=diagonal),
     )
 
 

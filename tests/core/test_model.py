@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import ParameterError
-from core.model import BODIES, JOINTS, ChainData, build_model
+from core.model import _LEG_JOINTS, _LINKS, BODIES, JOINTS, OFFSET_KEYS, ChainData, build_model
 from tests.core.test_rnea import OFFSETS, Inertia, params
 
 
@@ -70,6 +70,33 @@ def test_missing_or_bad_parameters_raise():
     bad["left_shank"] = Inertia(1.0, np.zeros(3), skewed, 0.4)
     with pytest.raises(ParameterError, match="symmetric"):
         build_model(bad, OFFSETS)
+
+
+def test_link_and_joint_slices_follow_the_layout():
+    m = build_model(params(asym=False), OFFSETS)  # principal axes: the stacks keep the diagonals
+    dofs = list(range(m.nq))
+    assert dofs[_LINKS] == [m.body_dof[b] for b in BODIES]
+    assert dofs[_LEG_JOINTS] == [m.joint_index[k].start for k in OFFSET_KEYS]
+    # the RNEA's stacks hold the same numbers as the per-dof arrays
+    tree = m.tree
+    np.testing.assert_array_equal(tree.mass[:, 0], m.mass[_LINKS])
+    np.testing.assert_array_equal(tree.com[..., 0], m.com[_LINKS].T)
+    np.testing.assert_array_equal(tree.inertia[..., 0], np.diagonal(m.inertia[_LINKS], axis1=1, axis2=2).T)
+    for k in range(3):
+        offset = tree.offset[k]
+        assert offset is not None
+        np.testing.assert_array_equal(offset[..., 0], m.offsets[[6 + 3 * k, 15 + 3 * k]].T)
+
+
+def test_full_tensors_are_kept_whole_and_checked_by_their_eigenvalues():
+    p = params(asym=True)
+    m = build_model(p, OFFSETS)
+    np.testing.assert_array_equal(m.tree.inertia[..., 0], m.inertia[_LINKS].transpose(1, 2, 0))
+    # a non-negative diagonal, a negative eigenvalue
+    p["left_shank"] = Inertia(1.0, np.zeros(3), np.array([[0.01, 0.02, 0.0], [0.02, 0.01, 0.0],
+                                                           [0.0, 0.0, 0.01]]), 0.4)
+    with pytest.raises(ParameterError, match="left_shank.inertia_kgm2.*positive semi-definite"):
+        build_model(p, OFFSETS)
 
 
 def test_workspace_shapes_and_checks():
