@@ -646,15 +646,6 @@ def joint_angles_from_q(model: Any, q: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _masked(valid: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """x (j, n, ...) with NaN on the frames where valid ((n,), or (j, n): per row) is False; a
-    new C-ordered array."""
-    out = np.full(x.shape, np.nan)
-    mask = valid.reshape(1, -1) if valid.ndim == 1 else valid
-    np.copyto(out, x, where=mask.reshape(mask.shape + (1,) * (x.ndim - 2)))
-    return out
-
-
 # clinical-plane signs per leg joint, in the order (left hip, knee, ankle, right hip, knee, ankle)
 _PLANE_SIGNS = np.array([[SAGITTAL_SIGN[joint], FRONTAL_SIGN[side], TRANSVERSE_SIGN[side]]
                          for side in SIDES for joint in JOINTS]).T[:, :, None]  # (3 planes, 6 joints, 1)
@@ -681,24 +672,30 @@ def _side_outputs(
     nj = len(names)
     # (6 joints, n) validity: each joint takes its side's
     joint_valid = np.repeat(np.stack([valid[side] for side in SIDES]), len(JOINTS), axis=0)
-    # internal moments in the distal frame -> clinical planes, (6 joints, n, 3)
-    m_local = data.n_local[:, ks]  # (3 components, 6 joints, n)
-    planes = np.empty((nj, n, 3))
-    for plane, component in enumerate((1, 0, 2)):  # sagittal = My, frontal = Mx, transverse = Mz
-        np.multiply(_PLANE_SIGNS[plane], m_local[component], out=planes[:, :, plane])
-    if options.convention == "external":
-        planes = -planes
-    if options.moment_frame != "distal":
+    # moments, τ and joint forces of the six joints in one (3, 6 joints, n, 3) block, masked at once
+    block = np.empty((3, nj, n, 3))
+    moments_all, taus_all, forces_all = block
+    if options.moment_frame == "distal":
+        # internal moments in the distal frame -> clinical planes
+        m_local = data.n_local[:, ks]  # (3 components, 6 joints, n)
+        for plane, component in enumerate((1, 0, 2)):  # sagittal = My, frontal = Mx, transverse = Mz
+            np.multiply(_PLANE_SIGNS[plane], m_local[component], out=moments_all[:, :, plane])
+        if options.convention == "external":
+            np.negative(moments_all, out=moments_all)
+    else:
         # resolved components (x, y, z) of the requested frame, not clinical planes
-        planes = np.stack([joint_moments(model, data, name, frame=options.moment_frame,
-                                         convention=options.convention) for name in names])
-    moments_all = _masked(joint_valid, planes)
-    moments_kg_all = moments_all / mass
+        moments_all[...] = np.stack([joint_moments(model, data, name, frame=options.moment_frame,
+                                                   convention=options.convention) for name in names])
     first = model.joint_index[names[0]].start
-    taus_all = _masked(joint_valid, tau[:, first : first + 3 * nj].reshape(n, nj, 3).transpose(1, 0, 2))
-    forces_all = _masked(joint_valid, data.f_lab[:, ks].transpose(1, 2, 0))
+    taus_all[...] = tau[:, first : first + 3 * nj].reshape(n, nj, 3).transpose(1, 0, 2)
+    forces_all[...] = data.f_lab[:, ks].transpose(1, 2, 0)
+    invalid = ~joint_valid
+    np.copyto(block, np.nan, where=invalid[:, :, None])  # NaN where the joint's moment is not valid
+    moments_kg_all = moments_all / mass
     w_rel = omega_lab[:, ks] - omega_lab[:, prox]  # (3, 6 joints, n): ω_distal - ω_proximal, lab
-    powers_all = _masked(joint_valid, np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel) / mass)
+    powers_all = np.einsum("ijn,ijn->jn", data.n_lab[:, ks], w_rel)
+    powers_all /= mass
+    np.copyto(powers_all, np.nan, where=invalid)
     out: dict[str, SideResult] = {}
     for i, side in enumerate(SIDES):
         js = list(enumerate(JOINTS, start=i * len(JOINTS)))
