@@ -191,9 +191,17 @@ def _linear(
     hi = np.minimum(np.maximum(np.searchsorted(t, g, side="left"), 1), t.size - 1)
     lo = hi - 1
     w = ((g - t[lo]) / (t[hi] - t[lo]))[:, None]
-    y_lo, y_hi = flat[lo], flat[hi]
-    # On a sample (w = 0 or 1) only that sample counts, so a NaN neighbour does not spread.
-    lin = np.where(w == 0.0, y_lo, np.where(w == 1.0, y_hi, (1.0 - w) * y_lo + w * y_hi))
+    # (1 - w) y_lo + w y_hi in the gathered rows' own memory (the products commute bit for bit)
+    lin, part = flat[lo], flat[hi]
+    lin *= 1.0 - w
+    part *= w
+    # On a sample (w = 0 or 1) only that sample counts, so a NaN neighbour does not spread: there
+    # the products are y_lo (w = 0) and y_hi (w = 1) themselves, kept before the sum.
+    on_lo, on_hi = np.flatnonzero(w == 0.0), np.flatnonzero(w == 1.0)
+    keep_lo, keep_hi = lin[on_lo], part[on_hi]
+    lin += part
+    lin[on_lo] = keep_lo
+    lin[on_hi] = keep_hi
     return lin, g, lo, hi
 
 
