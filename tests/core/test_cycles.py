@@ -97,3 +97,18 @@ def test_resample_cycles_equals_one_by_one():
         np.testing.assert_array_equal(many[i], resample_cycle(t, y, a, b))
     with pytest.raises(ParameterError):
         resample_cycles(t, y, starts, starts)
+
+
+def test_a_grid_point_on_a_sample_takes_that_sample_alone():
+    # grid 0, 0.25, ..., 1 on samples 0, 0.125, ..., 1: every other grid point lies on a sample
+    t = np.linspace(0.0, 1.0, 9)
+    y = np.stack([np.arange(9.0), np.arange(9.0)], axis=1)
+    y[3, 0] = np.nan  # between grid points 0.25 (sample 2) and 0.5 (sample 4)
+    y[6, 1] = -0.0  # the sample's own sign, not -0.0 + 0.0
+    r = resample_cycle(t, y, 0.0, 1.0, n_points=9)
+    np.testing.assert_array_equal(r[[2, 4], 0], [2.0, 4.0])  # the NaN neighbour does not spread
+    assert np.isnan(r[3, 0])
+    assert r[6, 1] == 0.0 and np.signbit(r[6, 1])
+    assert r[8, 1] == 8.0
+    half = resample_cycle(t, y, 0.0625, 1.0, n_points=2)  # between samples: the blend
+    np.testing.assert_array_equal(half, [[0.5, 0.5], [8.0, 8.0]])
