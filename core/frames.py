@@ -7,7 +7,6 @@ shank at the knee centre, foot at the ankle centre. Lengths in m. See docs/kinem
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
@@ -83,16 +82,22 @@ def orthonormalise(axes: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(axes, dtype=float)
     n = a.shape[0]
-    x = np.ascontiguousarray(a.reshape(n, 9).T)  # (9, n): entry-major, each entry contiguous
-    out = np.full((9, n), np.nan)
+    # (9, n): entry-major, each entry contiguous; the result a view of the same layout
+    return _orthonormalise_entries(np.ascontiguousarray(a.reshape(n, 9).T)).T.reshape(a.shape)
+
+
+def _orthonormalise_entries(x: np.ndarray) -> np.ndarray:
+    """:func:`orthonormalise` of 3x3 matrices given entry-major: x (9, m), row 3·i + j the entry
+    (i, j) of every matrix (C-contiguous); returns (9, m), NaN columns for the frames refused."""
     with np.errstate(invalid="ignore", over="ignore"):
         det, cof = _det_cof(x)
         good = np.isfinite(x).all(axis=0) & (det > 1e-12 * np.max(np.abs(x), axis=0) ** 3)
     if good.all():
-        out = _polar(x, det, cof)
-    elif good.any():
+        return _polar(x, det, cof)
+    out = np.full(x.shape, np.nan)
+    if good.any():
         out[:, good] = _polar(x[:, good], det[good], cof[:, good])
-    return out.T.reshape(a.shape)
+    return out
 
 
 # flat (row-major) 3x3 indices: cof[i, j] = r[i+1, j+1] r[i+2, j+2] - r[i+2, j+1] r[i+1, j+2] (mod 3)
@@ -119,8 +124,9 @@ def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
     once its step is below _POLAR_STEP_TOL (so a frame's result does not depend on the others).
     Frames that do not converge fall back to the SVD.
     """
-    r = np.array(x, dtype=float)
-    idx = np.arange(r.shape[1])
+    m = x.shape[1]
+    r = np.empty((9, m))
+    idx = np.arange(m)
     cur = x
     for it in range(_POLAR_MAX_ITER):
         if it:
@@ -128,15 +134,17 @@ def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
         g = np.cbrt(det)
         new = 0.5 * (cur / g + cof * (g / det))
         moving = np.max(np.abs(new - cur), axis=0) >= _POLAR_STEP_TOL
-        r[:, idx] = new
-        if not moving.all():
+        if not moving.any():  # the last frames stop here
+            if idx.size == m:
+                return new
+            r[:, idx] = new
+            return r
+        if not moving.all():  # the frames that stop keep this step
+            r[:, idx[~moving]] = new[:, ~moving]
             idx, new = idx[moving], new[:, moving]
-        if not idx.size:
-            break
         cur = new
-    if idx.size:
-        u, _, vt = np.linalg.svd(x[:, idx].T.reshape(-1, 3, 3))
-        r[:, idx] = (u @ vt).reshape(-1, 9).T
+    u, _, vt = np.linalg.svd(x[:, idx].T.reshape(-1, 3, 3))  # the frames still moving
+    r[:, idx] = (u @ vt).reshape(-1, 9).T
     return r
 
 
@@ -190,27 +198,56 @@ _PIG_SEGMENTS: dict[str, str] = {
 }
 
 
-def file_points_missing(trial: Trial) -> dict[str, list[str]]:
-    """Segment -> PiG segment point labels absent (or never finite) in the trial."""
-    missing: dict[str, list[str]] = {}
-    for seg, code in _PIG_SEGMENTS.items():
-        need = [code + k for k in "OALP"]
-        if seg.endswith("thigh"):
-            need.append(code[0] + "FEO")  # the distal end, the knee centre
-        if seg.endswith("shank") or seg.endswith("foot"):
-            need.append(code[0] + ("FEO" if seg.endswith("shank") else "TIO"))  # our origin
-        gone = [lab for lab in need if lab not in trial.segment_points
-                or not _any_finite(trial.segment_points[lab])]
+# Every point the file source reads: (segment, O A L P) in _PIG_SEGMENTS order, (28,).
+_FILE_LABELS: tuple[str, ...] = tuple(code + k for code in _PIG_SEGMENTS.values() for k in "OALP")
+_FILE_LABEL_SET = frozenset(_FILE_LABELS)
+# our origins: pelvis PELO, thigh the hip centre (FEP), shank the knee (FEO), foot the ankle (TIO)
+_FILE_ORIGIN: dict[str, str] = {
+    "pelvis": "PELO", "left_thigh": "LFEP", "left_shank": "LFEO", "left_foot": "LTIO",
+    "right_thigh": "RFEP", "right_shank": "RFEO", "right_foot": "RTIO",
+}
+# per segment, the labels it needs (as MissingMarkersError lists them): its four points, then
+# the thigh's distal end (the knee centre FEO), the shank's and the foot's origins (FEO, TIO)
+_FILE_NEED: dict[str, tuple[str, ...]] = {
+    seg: tuple(code + k for k in "OALP") + ((code[0] + "FEO",) if seg.endswith("thigh") else ())
+    + ((_FILE_ORIGIN[seg],) if seg.endswith(("shank", "foot")) else ())
+    for seg, code in _PIG_SEGMENTS.items()
+}
+# our axes (x, y, z) as a PiG point minus the segment's O: A, L, P; the foot P, L, A (x negated)
+_FILE_AXES = np.array([[4 * k + "OALP".index(p) for p in ("PLA" if seg.endswith("foot") else "ALP")]
+                       for k, seg in enumerate(_PIG_SEGMENTS)])
+_FILE_FEET = [k for k, seg in enumerate(_PIG_SEGMENTS) if seg.endswith("foot")]
+_FILE_ORIGINS = np.array([_FILE_LABELS.index(_FILE_ORIGIN[seg]) for seg in _PIG_SEGMENTS])
+
+
+def _file_points(trial: Trial) -> tuple[np.ndarray | None, dict[str, list[str]]]:
+    """The file's PiG segment points and what is missing of them.
+
+    Returns (points, missing): points (28, n, 3) m, the series of _FILE_LABELS stacked (None
+    unless every one is present and ever finite); missing: segment -> the labels it needs that
+    are absent or never finite (:func:`file_points_missing`).
+    """
+    sp = trial.segment_points
+    if sp.keys() >= _FILE_LABEL_SET:
+        points = np.stack([sp[lab] for lab in _FILE_LABELS], dtype=float)
+        seen = dict(zip(_FILE_LABELS, np.isfinite(points).any(axis=(1, 2)).tolist(), strict=True))
+        if all(seen.values()):
+            return points, {}
+    else:
+        points = None
+        seen = {lab: bool(np.isfinite(sp[lab]).any()) for lab in _FILE_LABELS if lab in sp}
+    missing = {}
+    for seg, need in _FILE_NEED.items():
+        gone = [lab for lab in need if not seen.get(lab, False)]
         if gone:
             missing[seg] = gone
-    return missing
+    return None, missing
 
 
-def _any_finite(x: np.ndarray) -> bool:
-    """np.isfinite(x).any() of a (n, 3) series; a finite first frame answers without numpy."""
-    if x.size and all(math.isfinite(v) for v in x[0].tolist()):
-        return True
-    return bool(np.isfinite(x).any())
+
+def file_points_missing(trial: Trial) -> dict[str, list[str]]:
+    """Segment -> PiG segment point labels absent (or never finite) in the trial."""
+    return _file_points(trial)[1]
 
 
 def poses_from_file(trial: Trial) -> SegmentPoses:
@@ -221,44 +258,39 @@ def poses_from_file(trial: Trial) -> SegmentPoses:
     Origins: pelvis PELO; thigh the hip centre FEP; shank the knee centre FEO (PiG's TIO is the
     ankle); foot the ankle centre TIO (PiG's FOO is a toe point).
     """
-    missing = file_points_missing(trial)
-    if missing:
+    points, missing = _file_points(trial)
+    if points is None:
         raise MissingMarkersError(missing)
-    return _poses_from_file(trial)
+    return _poses_from_file(trial, points)
 
 
-def _poses_from_file(trial: Trial) -> SegmentPoses:
-    """:func:`poses_from_file` once the points are known to be present."""
-    sp = trial.segment_points
-    n = np.shape(sp["PELO"])[0]
-    axes = np.empty((len(_PIG_SEGMENTS), n, 3, 3))
-    origins = {}
-    for k, (seg, code) in enumerate(_PIG_SEGMENTS.items()):
-        o = sp[code + "O"]
-        for j, point in enumerate("PLA" if seg.endswith("foot") else "ALP"):
-            axes[k, :, :, j] = sp[code + point] - o
-        if seg.endswith("foot"):
-            axes[k, :, :, 0] *= -1.0  # our x = -z_PiG, y = y_PiG, z = x_PiG
-        # our origins: thigh at the hip centre (FEP), shank at the knee (FEO), foot at the ankle (TIO)
-        origin_label = {"FE": "FEP", "TI": "FEO", "FO": "TIO"}.get(code[1:])
-        origins[seg] = np.array(sp[code[0] + origin_label] if origin_label else o, dtype=float)
-    rotations = orthonormalise(axes.reshape(-1, 3, 3)).reshape(axes.shape)  # one call for every segment
-    poses = {seg: Pose(origin=origins[seg], rotation=rotations[k]) for k, seg in enumerate(_PIG_SEGMENTS)}
+def _poses_from_file(trial: Trial, points: np.ndarray) -> SegmentPoses:
+    """:func:`poses_from_file` from the trial's points stacked by :func:`_file_points`, (28, n, 3) m."""
+    n = points.shape[1]
+    k = len(_PIG_SEGMENTS)
+    at = {lab: points[i] for i, lab in enumerate(_FILE_LABELS)}  # (n, 3) views
+    # every segment's axes at once: d[k, j, frame] = axis j of segment k, (7, 3, n, 3)
+    d = points[_FILE_AXES] - points[0::4, None]
+    d[_FILE_FEET, 0] *= -1.0  # the foot: our x = -z_PiG, y = y_PiG, z = x_PiG
+    # entry-major (9, 7·n): row 3·i + j the lab component i of axis j, column k·n + frame
+    rot = _orthonormalise_entries(d.transpose(3, 1, 0, 2).reshape(9, k * n))
+    rotations = rot.T.reshape(k, n, 3, 3)
+    poses = {seg: Pose(origin=at[_FILE_ORIGIN[seg]], rotation=rotations[i])
+             for i, seg in enumerate(_PIG_SEGMENTS)}
     centres = {}
     distal = {}
     for side, s in (("left", "L"), ("right", "R")):
-        centres[f"{side}_hip"] = np.array(sp[s + "FEP"], dtype=float)
-        centres[f"{side}_knee"] = np.array(sp[s + "FEO"], dtype=float)
-        centres[f"{side}_ankle"] = np.array(sp[s + "TIO"], dtype=float)
-        distal[f"{side}_thigh"] = centres[f"{side}_knee"]
-        distal[f"{side}_shank"] = centres[f"{side}_ankle"]
-        distal[f"{side}_foot"] = np.array(sp[s + "FOO"], dtype=float)
+        centres[f"{side}_hip"] = at[s + "FEP"]
+        centres[f"{side}_knee"] = distal[f"{side}_thigh"] = at[s + "FEO"]
+        centres[f"{side}_ankle"] = distal[f"{side}_shank"] = at[s + "TIO"]
+        distal[f"{side}_foot"] = at[s + "FOO"]
     torsion = {}
     for side, s in (("left", "L"), ("right", "R")):
         if trial.markers.has(s + "ANK"):
             torsion[side] = ankle_axis_torsion(poses[f"{side}_shank"], trial.markers.get(s + "ANK"), side)
-    valid = np.isfinite(rotations).all(axis=(0, 2, 3))
-    valid &= np.isfinite(np.stack(list(origins.values()))).all(axis=(0, 2))
+    # every pose finite: the rotations, and the origins (points O, FEP of the thighs), frame by frame
+    valid = np.isfinite(rot).all(axis=0).reshape(k, n).all(axis=0)
+    valid &= np.isfinite(points[_FILE_ORIGINS]).all(axis=(0, 2))
     return SegmentPoses(poses, centres, distal, "file", {}, valid, torsion)
 
 
@@ -307,9 +339,9 @@ def segment_poses(
     if source not in ("auto", "file", "markers"):
         raise ParameterError("source", f"must be 'auto', 'file' or 'markers', not {source!r}")
     if source in ("auto", "file"):
-        missing = file_points_missing(trial)
-        if not missing:
-            return _poses_from_file(trial)
+        points, missing = _file_points(trial)
+        if points is not None:
+            return _poses_from_file(trial, points)
         if source == "file":
             raise MissingMarkersError(missing)
     from core.markersets import poses_from_markers

@@ -14,7 +14,7 @@ from core import analysis as an
 from core import rnea
 from core.cycles import _unit_grid, cycle_grid
 from core.errors import ParameterError
-from core.frames import _any_finite, frame_from_z_y, median
+from core.frames import frame_from_z_y, median
 from core.markersets import _batched, _median_norms, chord, resolve_labels
 from core.model import build_model
 from core.trial import Event
@@ -70,16 +70,6 @@ def test_mean_and_sd_of_short_lists_equal_numpy():
             x = (RNG.standard_normal(size) * 10.0 ** RNG.integers(-3, 3)).tolist()
             assert an._mean(x) == float(np.mean(x))
             assert an._sd(x) == float(np.std(x, ddof=1))
-
-
-def test_any_finite():
-    x = np.full((5, 3), np.nan)
-    assert not _any_finite(x)
-    x[3, 1] = 1.0
-    assert _any_finite(x)
-    x[0] = 0.0
-    assert _any_finite(x)
-    assert not _any_finite(np.zeros((0, 3)))
 
 
 def test_unit_grid_is_linspace_and_read_only():

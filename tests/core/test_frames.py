@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import MissingMarkersError, ParameterError
-from core.frames import SEGMENTS, orthonormalise, segment_poses
+from core.frames import SEGMENTS, file_points_missing, orthonormalise, poses_from_file, segment_poses
 from core.io.c3d import read_c3d
 from core.markersets import QUALISYS_CAST_MAP, chord
 from core.trial import Subject
@@ -77,6 +77,48 @@ def test_auto_source():
     assert err.value.missing["pelvis"] == ["PELO", "PELA", "PELL", "PELP"]
     with pytest.raises(ParameterError):
         segment_poses(trial, source="vicon")
+
+
+def test_file_points_count_when_ever_finite():
+    """A PiG point is present iff some coordinate of it is finite (np.isfinite(x).any(); the cases
+    of the per-label check the batched one replaced: never finite, one late value, finite first
+    frame, no frames)."""
+    trial = _trial("PiGKad_Calibration.c3d")
+    sp = dict(trial.segment_points)
+    x = np.full_like(sp["LTIA"], np.nan)
+    assert file_points_missing(replace(trial, segment_points={**sp, "LTIA": x})) == {"left_shank": ["LTIA"]}
+    x[3, 1] = 1.0
+    assert file_points_missing(replace(trial, segment_points={**sp, "LTIA": x})) == {}
+    x[0] = 0.0
+    assert file_points_missing(replace(trial, segment_points={**sp, "LTIA": x})) == {}
+    # a point used twice (FEO: the thigh's distal end and the shank's origin) is listed for both
+    gone = {k: v for k, v in sp.items() if k != "RFEO"}
+    assert file_points_missing(replace(trial, segment_points=gone)) == {
+        "right_thigh": ["RFEO", "RFEO"], "right_shank": ["RFEO"]}
+    empty = replace(trial, segment_points={k: v[:0] for k, v in sp.items()})
+    missing = file_points_missing(empty)
+    assert set(missing) == set(SEGMENTS) and missing["pelvis"] == ["PELO", "PELA", "PELL", "PELP"]
+    with pytest.raises(MissingMarkersError):
+        poses_from_file(empty)
+
+
+def test_file_poses_are_the_orthonormalised_pig_axes():
+    """The batched file source: each segment's rotation is orthonormalise of its PiG axes (x = A-O,
+    y = L-O, z = P-O; the foot x = -(P-O), y = L-O, z = A-O), its origin the PiG point named."""
+    trial = _trial("PiGKad_Motion.c3d")
+    poses = poses_from_file(trial)
+    sp = trial.segment_points
+    for seg, code, origin in (("pelvis", "PEL", "PELO"), ("left_thigh", "LFE", "LFEP"),
+                              ("right_shank", "RTI", "RFEO"), ("left_foot", "LFO", "LTIO")):
+        o = sp[code + "O"]
+        cols = ("P", "L", "A") if seg.endswith("foot") else ("A", "L", "P")
+        axes = np.stack([sp[code + c] - o for c in cols], axis=-1)
+        if seg.endswith("foot"):
+            axes[:, :, 0] *= -1.0
+        np.testing.assert_array_equal(poses.poses[seg].rotation, orthonormalise(axes))
+        np.testing.assert_array_equal(poses.poses[seg].origin, sp[origin])
+    np.testing.assert_array_equal(poses.distal_points["right_foot"], sp["RFOO"])
+    assert poses.valid.all()
 
 
 def test_missing_markers_are_listed_per_segment():
