@@ -10,6 +10,7 @@ the same decomposition serves both legs; clinical signs mirror left and right (d
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -90,27 +91,63 @@ def unwrap_nan(angles: np.ndarray) -> np.ndarray:
     """Unwrap (n, k) rad along frames, skipping NaN frames (continuity across gaps)."""
     a = np.asarray(angles, dtype=float)
     finite = np.isfinite(a)
-    if not finite.all():
+    all_finite = bool(finite.all())
+    if all_finite:
+        out = np.array(a, copy=True)
+    else:
         # Every NaN takes the last valid value before it (the first valid one before the first): the
         # steps inside a gap are 0 and add nothing, the step across a gap is the one between the valid
         # samples on either side, so unwrapping every column gives the unwrap of its valid samples.
         rows = np.arange(a.shape[0])[:, None]
-        a = np.take_along_axis(a, np.maximum.accumulate(
-            np.where(finite, rows, np.argmax(finite, axis=0)), axis=0), axis=0)
-    out = np.array(a, copy=True)
+        a = out = np.take_along_axis(a, np.maximum.accumulate(
+            np.where(finite, rows, np.argmax(finite, axis=0)), axis=0), axis=0)  # a new array
     # np.unwrap changes nothing in a column whose every step is below π: unwrap only the others
     jumps = ~(np.abs(np.diff(a, axis=0)) < np.pi).all(axis=0)
     if jumps.any():
         out[:, jumps] = np.unwrap(a[:, jumps], axis=0)
-    out[~finite] = np.nan
+    if not all_finite:
+        out[~finite] = np.nan
     return out
 
 
-def _rotation_of(poses: object, name: str) -> np.ndarray:
+def _segment_table(poses: object) -> Mapping[str, Any]:
+    """The segment -> Pose mapping of a SegmentPoses (or the mapping itself); MissingDataError
+    without a pelvis pose."""
     table = getattr(poses, "poses", poses)
-    if not isinstance(table, Mapping) or name not in table:
-        raise MissingDataError(f"segment pose '{name}' is not available")
-    return np.asarray(table[name].rotation, dtype=float)
+    if not isinstance(table, Mapping) or "pelvis" not in table:
+        raise MissingDataError("segment pose 'pelvis' is not available")
+    return table
+
+
+def _angles(poses: object, *, tibial_torsion: bool) -> tuple[list[str], np.ndarray]:
+    """(joint names, (n, 3·joints) rad): :func:`joint_angles`' triples side by side, in the order
+    of the names."""
+    table = _segment_table(poses)
+    torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
+    # each segment's rotation read once (the pelvis and the thighs and shanks serve two joints)
+    rot = {seg: np.asarray(table[seg].rotation, dtype=float) for seg in _SEGMENTS_USED if seg in table}
+    pelvis = rot["pelvis"]
+    names = ["upper_body"]
+    pairs = []
+    for joint, prox, dist in JOINTS:
+        if prox in rot and dist in rot:
+            r_prox = rot[prox]
+            side = joint.split("_")[0]
+            if joint.endswith("ankle") and torsion.get(side):
+                r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
+            names.append(joint)
+            pairs.append((r_prox, rot[dist]))
+    # every joint's rotation written into one (n, joints, 3, 3) array: one Cardan decomposition and
+    # one unwrap (both column by column)
+    rotations = np.empty((pelvis.shape[0], len(names), 3, 3))
+    rotations[:, 0] = pelvis
+    for i, (r_prox, r_dist) in enumerate(pairs, start=1):
+        relative_rotation(r_prox, r_dist, out=rotations[:, i])
+    angles = cardan_yxz(rotations)  # (n, joints, 3)
+    return names, unwrap_nan(angles.reshape(angles.shape[0], -1))
+
+
+_SEGMENTS_USED: tuple[str, ...] = tuple(dict.fromkeys(seg for _, *segs in JOINTS for seg in segs))
 
 
 def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np.ndarray]:
@@ -123,27 +160,7 @@ def joint_angles(poses: object, *, tibial_torsion: bool = False) -> dict[str, np
     itself. Off for the dynamics (the chain's ankle joint sits in the shank frame), on for the
     clinical report.
     """
-    table = getattr(poses, "poses", poses)
-    torsion: Mapping[str, float] = getattr(poses, "tibial_torsion_rad", {}) if tibial_torsion else {}
-    names = ["upper_body"]
-    pelvis = _rotation_of(poses, "pelvis")
-    pairs = []
-    for joint, prox, dist in JOINTS:
-        if prox in table and dist in table:  # type: ignore[operator]
-            r_prox = _rotation_of(poses, prox)
-            side = joint.split("_")[0]
-            if joint.endswith("ankle") and torsion.get(side):
-                r_prox = r_prox @ rot_yxz(np.array([0.0, 0.0, torsion[side]]))
-            names.append(joint)
-            pairs.append((r_prox, _rotation_of(poses, dist)))
-    # every joint's rotation written into one (n, joints, 3, 3) array: one Cardan decomposition and
-    # one unwrap (both column by column)
-    rotations = np.empty((pelvis.shape[0], len(names), 3, 3))
-    rotations[:, 0] = pelvis
-    for i, (r_prox, r_dist) in enumerate(pairs, start=1):
-        relative_rotation(r_prox, r_dist, out=rotations[:, i])
-    angles = cardan_yxz(rotations)  # (n, joints, 3)
-    flat = unwrap_nan(angles.reshape(angles.shape[0], -1))
+    names, flat = _angles(poses, tibial_torsion=tibial_torsion)
     return {name: flat[:, 3 * i : 3 * i + 3] for i, name in enumerate(names)}
 
 
@@ -168,13 +185,10 @@ def chain_coordinates(poses: object) -> np.ndarray:
     [Ty, Tx, Tz] (m), pelvis orientation [Ry, Rx, Rz] = θ1..θ3 of the pelvis in the lab, then the
     [y, x, z] triples of left hip, left knee, left ankle, right hip, right knee, right ankle.
     """
-    table = getattr(poses, "poses", poses)
-    if not isinstance(table, Mapping) or "pelvis" not in table:
-        raise MissingDataError("segment pose 'pelvis' is not available")
-    angles = joint_angles(poses)
-    missing = [j for j in CHAIN_ORDER if j not in angles]
-    if missing:
+    table = _segment_table(poses)
+    names, angles = _angles(poses, tibial_torsion=False)  # (n, 21) in CHAIN_ORDER when complete
+    if len(names) < len(CHAIN_ORDER):
+        missing = [j for j in CHAIN_ORDER if j not in names]
         raise MissingDataError("chain coordinates need poses for joints: " + ", ".join(missing))
     origin = np.asarray(table["pelvis"].origin, dtype=float)
-    parts = [origin[:, [1, 0, 2]]] + [angles[j] for j in CHAIN_ORDER]
-    return np.concatenate(parts, axis=1)
+    return np.concatenate([origin[:, [1, 0, 2]], angles], axis=1)
