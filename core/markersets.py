@@ -388,7 +388,8 @@ def davis_hip_centres(
         x = (-a - r) * np.cos(DAVIS_BETA_RAD) + c * np.cos(DAVIS_THETA_RAD) * np.sin(DAVIS_BETA_RAD)
         y = sign * (0.5 * val["inter_asis_m"] * mm - c * np.sin(DAVIS_THETA_RAD))
         z = (-a - r) * np.sin(DAVIS_BETA_RAD) - c * np.cos(DAVIS_THETA_RAD) * np.cos(DAVIS_BETA_RAD)
-        out[side] = origin + axes @ (np.array([x, y, z]) / mm)
+        # axes @ offset frame by frame, as one matrix-vector product over the (3·n, 3) rows
+        out[side] = origin + (axes.reshape(-1, 3) @ (np.array([x, y, z]) / mm)).reshape(origin.shape)
     return out
 
 
@@ -645,7 +646,7 @@ def poses_from_markers(
         c = chain[side]
         tau = torsion[side]
         # no torsion: the shank frame is the ankle axes (Rot(z, 0) = I, the product is skipped)
-        shank = c["ankle_axes"] @ _rot_axis(2, -tau) if tau else c["ankle_axes"].copy()
+        shank = c["ankle_axes"] @ _rot_axis(2, -tau) if tau else c["ankle_axes"]
         poses[f"{side}_thigh"] = Pose(origin=c["hjc"], rotation=c["thigh"])
         poses[f"{side}_shank"] = Pose(origin=c["kjc"], rotation=shank)
         poses[f"{side}_foot"] = Pose(origin=c["ajc"], rotation=feet[side])
@@ -655,8 +656,9 @@ def poses_from_markers(
         distal[f"{side}_thigh"], distal[f"{side}_shank"] = c["kjc"], c["ajc"]
         distal[f"{side}_foot"] = m[s + "TOE"]
     n = trial.n_frames
-    valid = np.isfinite(np.concatenate([np.concatenate([p.origin, p.rotation.reshape(n, 9)], axis=1)
-                                        for p in poses.values()], axis=1)).all(axis=1)
+    # every pose finite: one (n, 7·12) copy of them all
+    parts = [a for p in poses.values() for a in (p.origin, p.rotation.reshape(n, 9))]
+    valid = np.isfinite(np.concatenate(parts, axis=1)).all(axis=1)
     assumed = {**chain["assumed"], **{f"static_offsets_rad.{k}": v for k, v in offset_assumed.items()}}
     return SegmentPoses(poses, centres, distal, "markers", assumed, valid, torsion,
                         marker_set=m.set_name, methods=methods)
