@@ -150,8 +150,8 @@ def _polar(x: np.ndarray, det: np.ndarray, cof: np.ndarray) -> np.ndarray:
 
 def frame_from_z_y(z: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(n, 3, 3) right-handed frame with z exactly along ``z`` and y in the (z, y) plane."""
-    ez = _unit(z)
-    ex = _unit(cross(y, ez))
+    ez = unit(z)
+    ex = unit(cross(y, ez))
     r = np.empty((*ex.shape, 3))
     r[..., 0], r[..., 1], r[..., 2] = ex, cross(ez, ex), ez
     return r
@@ -184,10 +184,13 @@ def nanmedian_columns(x: np.ndarray) -> np.ndarray:
     return np.where(count > 0, (s[lo, cols] + s[hi, cols]) / 2.0, np.nan)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
+def unit(v: np.ndarray) -> np.ndarray:
+    """v / |v| of (..., 3) vectors; NaN vectors where |v| is 0 or not a number."""
     n = norm(v)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, v / n, np.nan)
+        u = v / n
+    u[~(n[..., 0] > 0)] = np.nan  # (np.where(n > 0, v / n, nan)'s values, without its pass)
+    return u
 
 
 # --- source 1: the file's own segment points (Plug-in Gait O, A, L, P) -------------------------
@@ -352,5 +355,5 @@ def segment_poses(
 
 __all__ = [
     "SEGMENTS", "Pose", "SegmentPoses", "MissingDataError", "cross", "frame_from_z_y", "norm",
-    "orthonormalise", "poses_from_file", "segment_poses",
+    "orthonormalise", "poses_from_file", "segment_poses", "unit",
 ]

@@ -99,8 +99,10 @@ def unwrap_nan(angles: np.ndarray) -> np.ndarray:
         # steps inside a gap are 0 and add nothing, the step across a gap is the one between the valid
         # samples on either side, so unwrapping every column gives the unwrap of its valid samples.
         rows = np.arange(a.shape[0])[:, None]
-        a = out = np.take_along_axis(a, np.maximum.accumulate(
-            np.where(finite, rows, np.argmax(finite, axis=0)), axis=0), axis=0)  # a new array
+        src = np.maximum.accumulate(np.where(finite, rows, np.argmax(finite, axis=0)), axis=0)
+        src *= a.shape[1]
+        src += np.arange(a.shape[1])  # flat indices: one take (np.take_along_axis's values)
+        a = out = a.ravel().take(src)  # a new array
     # np.unwrap changes nothing in a column whose every step is below π: unwrap only the others
     jumps = ~(np.abs(np.diff(a, axis=0)) < np.pi).all(axis=0)
     if jumps.any():

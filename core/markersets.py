@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import MissingMarkersError, ParameterError
-from core.frames import Pose, SegmentPoses, cross, frame_from_z_y, nanmedian_columns, norm
+from core.frames import Pose, SegmentPoses, cross, frame_from_z_y, nanmedian_columns, norm, unit
 from core.trial import Subject, Trial
 
 MARKER_DIAMETER_DEFAULT_M = 0.014  # Plug-in Gait's default marker diameter
@@ -462,15 +462,9 @@ def anatomical_foot(heel: np.ndarray, toe: np.ndarray, ankle_axes: np.ndarray) -
     (The line of the metatarsal heads as y was tried: it puts the standing foot of GaitCalib at
     10-11° of inversion; see docs/kinematics.md.)
     """
-    ex = _unit(toe - heel)
-    ez = _unit(cross(ex, ankle_axes[..., 1]))
+    ex = unit(toe - heel)
+    ez = unit(cross(ex, ankle_axes[..., 1]))
     return np.stack([ex, cross(ez, ex), ez], axis=-1)
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = norm(v)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, v / n, np.nan)
 
 
 def static_offsets_from_trial(static: Trial, *, label_map: Mapping[str, str] | None = None,

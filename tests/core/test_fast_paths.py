@@ -14,7 +14,7 @@ from core import analysis as an
 from core import rnea
 from core.cycles import _unit_grid, cycle_grid
 from core.errors import ParameterError
-from core.frames import frame_from_z_y, median
+from core.frames import frame_from_z_y, median, norm, unit
 from core.markersets import _batched, _median_norms, chord, resolve_labels
 from core.model import build_model
 from core.trial import Event
@@ -70,6 +70,21 @@ def test_mean_and_sd_of_short_lists_equal_numpy():
             x = (RNG.standard_normal(size) * 10.0 ** RNG.integers(-3, 3)).tolist()
             assert an._mean(x) == float(np.mean(x))
             assert an._sd(x) == float(np.std(x, ddof=1))
+
+
+def test_unit_is_the_masked_division():
+    """frames.unit: np.where(|v| > 0, v / |v|, NaN)'s values (zero, NaN and infinite vectors, 1-D)."""
+    v = RNG.standard_normal((3, 50, 3)) * 10.0 ** RNG.integers(-8, 8, size=(3, 50, 1))
+    v[0, 3] = 0.0
+    v[1, 4, 1] = np.nan
+    v[2, 5, 2] = np.inf
+    v[2, 6] = -0.0
+    for x in (v, v[0], v[1, 4], np.zeros(3), np.array([3.0, 0.0, -4.0])):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            want = np.where(norm(x) > 0, x / norm(x), np.nan)
+        got = unit(x)
+        np.testing.assert_array_equal(got, want)
+        assert got.shape == x.shape and np.array_equal(np.signbit(got), np.signbit(want))
 
 
 def test_unit_grid_is_linspace_and_read_only():
