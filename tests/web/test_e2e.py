@@ -157,7 +157,12 @@ def test_trial_page_nine_moment_panels(page, live_server, uploaded):
     assert replays, "the viser client never requested the recording"
     assert replays[0].url == f"{live_server.url}/api/v1/trials/{trial_id}/replay"
     assert replays[0].status == 200
-    assert len(replays[0].body()) > 10000
+    # Chromium may drop a frame's response body once the client has consumed it (the body() call
+    # then fails with "No data found for resource"), so check the size the server sent and fetch
+    # the same authenticated URL again for its bytes.
+    assert int(replays[0].header_value("content-length") or 0) > 10000
+    again = page.request.get(replays[0].url)
+    assert again.status == 200 and len(again.body()) > 10000
     frame = page.frame_locator("#replay")
     frame.locator("canvas").first.wait_for(timeout=30000)
     time.sleep(2)
