@@ -191,10 +191,10 @@ def _rotate(
     """out = Rᵀx (``transpose``) or R x, component-major and broadcasting: r (3, 3, *batch), x (3,
     *batch) or (3, n_vectors, *batch) (then out (3, n_vectors, *batch)); tmp: scratch of out's
     shape; spec: the same product as an einsum. Summed in component order either way (the same
-    values): rows of up to ``_ROTATE_MAX`` frames in three multiplies and two adds, longer ones by
-    einsum (measured here: einsum takes about twice as long on rows up to 2,048 frames, less
-    beyond)."""
-    if out.shape[-1] > _ROTATE_MAX:
+    values): rows of ``_ROTATE_MIN`` to ``_ROTATE_MAX`` frames in three multiplies and two adds,
+    shorter and longer ones by einsum (measured: einsum takes about twice as long on rows of
+    600-2,048 frames, less beyond; on short rows its one call costs half the five)."""
+    if not _ROTATE_MIN < out.shape[-1] <= _ROTATE_MAX:
         np.einsum(spec, r, x, out=out)
         return
     extra = x.ndim > r.ndim - 1
@@ -208,7 +208,7 @@ def _rotate(
             out += np.multiply(rk, x[k][None], out=tmp)
 
 
-_ROTATE_MAX = 2048
+_ROTATE_MIN, _ROTATE_MAX = 256, 2048
 
 
 # -------------------------------------------------------------------------------- RNEA
@@ -489,7 +489,7 @@ def _tree_block(
     for ax, dof in ((0, 1), (1, 0), (2, 2)):
         np.subtract(qddT[dof], g[ax], out=base[ax])
         pos[ax, 0] = qT[dof]
-    _rotate(st[:, 5, 0], rel[:, :, 0], base, _buf(data, "t3", (3, m)), transpose=True, spec="ikm,im->km")
+    np.einsum("ikm,im->km", rel[:, :, 0], base, out=st[:, 5, 0])  # one body: einsum at any length
 
     # ------------------------------------------------ outward: hip, knee, ankle of both legs
     a = _buf(data, "a_o", (3, 2, m))  # the parent's v̇, then its joint origin's (the transfer)

@@ -522,3 +522,20 @@ def test_lab_load_without_contact_ignores_an_undefined_cop(model):
     force[1] = [0.0, 0.0, 100.0]  # loaded but no COP: no number
     tau = rnea(model, data, q, zeros(n), zeros(n), f_ext_lab={"left_foot": (force, cop, np.zeros((n, 3)))})
     assert np.isnan(tau[1, model.joint_index["left_ankle"]]).all()
+
+
+@pytest.mark.parametrize("n", [9, 300, 2100])
+def test_rotation_paths_give_the_same_values(model, monkeypatch, n):
+    """The batched rotations take einsum on short and long rows and multiply-adds between; both
+    sum in component order, so every output is the same to the bit whichever path a length takes."""
+    t = np.linspace(0.0, 1.0, n)
+    q, qd, qdd = _motion(t, seed=3)
+    f = {"left_foot": (np.tile([1.0, 2.0, 300.0], (n, 1)), np.tile([0.0, 3.0, 0.0], (n, 1)))}
+    runs = []
+    for lo, hi in ((0, 10**9), (10**9, 10**9)):  # every row by multiply-adds, then every row by einsum
+        monkeypatch.setattr(rnea_mod, "_ROTATE_MIN", lo)
+        monkeypatch.setattr(rnea_mod, "_ROTATE_MAX", hi)
+        data = ChainData(model, n)
+        runs.append((rnea(model, data, q, qd, qdd, f), data.state.copy(), data.wrench.copy()))
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
