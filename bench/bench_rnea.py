@@ -4,7 +4,9 @@ Usage: ``.venv/bin/python bench/bench_rnea.py [--repeats 9] [--appendix]``. Prin
 over the repeats (after one warm-up) at 1,200 and 120,000 frames, with ground reactions on both
 feet, as tree-frames/s (one frame = the root and both legs) and leg-frames/s (= 2 x tree-frames/s:
 every call computes both legs; the root's J1..J6 are in the time too, so this is what one leg
-gets, conservatively). There is no single-leg model to time on its own. ``--appendix`` also times
+gets, conservatively). There is no single-leg model to time on its own. First it prints what the
+1,200-frame figure is made of on this machine: numpy's SIMD features, one call at 9 frames (the
+fixed cost per call) and np.cos + np.sin of the triples' 21 angles at 1,200 frames. ``--appendix`` also times
 ``core.rnea_appendix`` (the per-dof recursion), interleaved with ``rnea``, and prints the ratio.
 """
 
@@ -66,19 +68,48 @@ def bench(n_frames: int, repeats: int, funcs: list[Callable]) -> list[tuple[floa
     return [(float(np.median(a)), float(np.median(b))) for a, b in zip(wall, cpu, strict=True)]
 
 
+def _simd() -> str:
+    """numpy's enabled CPU features that decide its float64 kernels (private API: "?" if absent)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:
+        return "?"
+    wanted = ("AVX2", "FMA3", "AVX512F", "AVX512_SKX", "AVX512_ICL")
+    return " ".join(f for f in wanted if features.get(f)) or "none of " + ", ".join(wanted)
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--appendix", action="store_true", help="also time core.rnea_appendix (interleaved)")
     args = ap.parse_args()
     cpu_name = platform.processor() or platform.machine()
-    print(f"machine: {cpu_name}, {os.cpu_count()} CPUs, numpy {np.__version__}")
+    print(f"machine: {cpu_name}, {os.cpu_count()} CPUs, numpy {np.__version__}, SIMD: {_simd()}")
     print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"one call = root + both legs (24 dofs); median of {args.repeats} runs; "
           "tree = frames/s, leg = 2 x frames/s (both legs per call)")
     funcs: list[tuple[str, Callable]] = [("rnea", rnea)]
     if args.appendix:
         funcs.append(("appendix", rnea_appendix))
+    # What the 1,200-frame figure is made of, on this machine: the cost of a call on 9 frames (the
+    # per-call fixed cost: numpy's per-call overhead) and np.cos + np.sin of the triples' 21 angles
+    # at 1,200 frames (scalar libm unless numpy has vectorised float64 kernels here, e.g. AVX-512).
+    fixed = bench(9, args.repeats, [rnea])[0][0]
+    angles = np.random.default_rng(1).uniform(-1.0, 1.0, (21, 1_200))
+    out = np.empty_like(angles)
+    trig = _median_time(lambda: (np.cos(angles, out=out), np.sin(angles, out=out)), args.repeats)
+    print(f"    rnea       9 frames: wall {fixed * 1e3:7.2f} ms (fixed cost per call); np.cos + np.sin of "
+          f"21 x 1,200 angles {trig * 1e3:.2f} ms")
     for n in (1_200, 120_000):
         results = bench(n, args.repeats, [f for _, f in funcs])
         for (name, _), (wall, cpu) in zip(funcs, results, strict=True):
