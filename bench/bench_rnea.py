@@ -6,8 +6,9 @@ feet, as tree-frames/s (one frame = the root and both legs) and leg-frames/s (= 
 every call computes both legs; the root's J1..J6 are in the time too, so this is what one leg
 gets, conservatively). There is no single-leg model to time on its own. First it prints what the
 1,200-frame figure is made of on this machine: numpy's SIMD features, one call at 9 frames (the
-fixed cost per call) and np.cos + np.sin of the triples' 21 angles at 1,200 frames. ``--appendix`` also times
-``core.rnea_appendix`` (the per-dof recursion), interleaved with ``rnea``, and prints the ratio.
+fixed cost per call) and np.cos + np.sin of the triples' 21 angles at 1,200 frames.
+``--appendix`` also times ``core.rnea_appendix`` (the per-dof recursion), interleaved with
+``rnea``, and prints the ratio.
 """
 
 from __future__ import annotations
